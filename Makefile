@@ -31,6 +31,7 @@ test: lint
 bench: $(VENV)/.installed
 	$(BIN)/python benchmarks/analytic_ik.py
 	$(BIN)/python benchmarks/tracking.py
+	$(BIN)/python benchmarks/swivel.py
 
 clean:
 	rm -rf $(VENV) build src/*.egg-info .pytest_cache .ruff_cache

@@ -23,6 +23,7 @@ cosines and sines obtained algebraically; `atan2` is called only for the seven o
 from __future__ import annotations
 
 import functools
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -138,33 +139,30 @@ def _wrist_sines(frame4: v.Frame, rot7: v.Frame, tiny):
     return (c5, s5), (c6, s6), (c7, s7)
 
 
-def _solve_branch0(robot: Robot, T: jax.Array, swivel: jax.Array):
-    """DH angles of branch 0 (`(t1, ..., t7)`, each in [-π, π]) and the status flags.
+class _Elbow(NamedTuple):
+    """The elbow circle of a wrist centre: the elbow at swivel θ is `r2 + d3 z2` with
+    `z2 = c_al n2 + s_al e`, `e = cos θ n1 + sin θ m` (eqs. 6-8)."""
 
-    Written on the pose entries as elementwise expressions, in three stages separated by
-    `materialize` (each stage's results are stored once instead of recomputed by every loop
-    that needs them).
-    """
-    dtype = T.dtype
-    tiny, singular, reach_tol, _ = _tolerances(dtype)
-    tiny_len = tiny * (robot.d3 + robot.d5)
+    n2: v.Vec  # unit vector from the shoulder O2 to the wrist centre O5
+    n1: v.Vec  # the swivel reference, n2 × z0 / |n2 × z0|
+    m: v.Vec  # n2 × n1
+    c_al: jax.Array  # cos and sin of the angle O5-O2-O3
+    s_al: jax.Array
+    c4: jax.Array  # cos and sin of the paper's q4 (clamped to the reach)
+    s4: jax.Array
+    c4_raw: jax.Array  # cos q4 before clamping (> 1: too far, < -1: too near)
+    rho: jax.Array  # distance of O5 from the z0 axis (m)
+    length: jax.Array  # |O5 - O2| (m)
+
+
+def _elbow_circle(robot: Robot, z7: v.Vec, p7: v.Vec, tiny_len) -> _Elbow:
+    """The elbow circle for the paper's flange axis `z7` and origin `p7` (base and tool removed)."""
     d1, d3, d5, d7 = robot.d1, robot.d3, robot.d5, robot.d7
-
-    # Stage 1: the pose of the paper's flange, checked.
-    rot, p, invalid = _pose_entries(T)
-    finite_sw = jnp.isfinite(swivel)
-    invalid = invalid | ~finite_sw
-    s_sw, c_sw = _math.sincos(jnp.where(finite_sw, swivel, 0))
-    rot, p7 = _remove_base_tool(robot, rot, p)
-    rot, p7, c_sw, s_sw, invalid = v.materialize((rot, p7, c_sw, s_sw, invalid))
-    z7 = rot[2]
-
-    # Stage 2: the elbow.
     # Wrist centre (eq. 5) and the shoulder-wrist line.
     r5 = v.sub(p7, v.scale(d7, z7))
     u = (r5[0], r5[1], r5[2] - d1)
     l2 = v.dot(u, u)
-    n2, l = v.normalize_or(u, (0.0, 0.0, 1.0), tiny_len)
+    n2, length = v.normalize_or(u, (0.0, 0.0, 1.0), tiny_len)
 
     # Elbow (eq. 6): q4 = π - β; cos q4 = (l² - d3² - d5²) / (2 d3 d5), clamped to the reach.
     c4_raw = (l2 - (d3 * d3 + d5 * d5)) * (0.5 / (d3 * d5))
@@ -177,14 +175,40 @@ def _solve_branch0(robot: Robot, T: jax.Array, swivel: jax.Array):
     # Elbow circle (eqs. 7-8): z2 = (r3 - r2) / d3, and d the unit vector from z2 towards z4
     # in the plane of the triangle.
     n1, m, rho = _swivel_reference(u, n2, tiny_len)
-    e = v.lincomb(c_sw, n1, s_sw, m)
-    z2 = v.lincomb(c_al, n2, s_al, e)
-    d = v.lincomb(s_al, n2, -c_al, e)
+    return _Elbow(n2, n1, m, c_al, s_al, c4, s4, c4_raw, rho, length)
+
+
+def _solve_branch0(robot: Robot, T: jax.Array, swivel: jax.Array):
+    """DH angles of branch 0 (`(t1, ..., t7)`, each in [-π, π]) and the status flags.
+
+    Written on the pose entries as elementwise expressions, in three stages separated by
+    `materialize` (each stage's results are stored once instead of recomputed by every loop
+    that needs them).
+    """
+    dtype = T.dtype
+    tiny, singular, reach_tol, _ = _tolerances(dtype)
+    tiny_len = tiny * (robot.d3 + robot.d5)
+
+    # Stage 1: the pose of the paper's flange, checked.
+    rot, p, invalid = _pose_entries(T)
+    finite_sw = jnp.isfinite(swivel)
+    invalid = invalid | ~finite_sw
+    s_sw, c_sw = _math.sincos(jnp.where(finite_sw, swivel, 0))
+    rot, p7 = _remove_base_tool(robot, rot, p)
+    rot, p7, c_sw, s_sw, invalid = v.materialize((rot, p7, c_sw, s_sw, invalid))
+    z7 = rot[2]
+
+    # Stage 2: the elbow.
+    x = _elbow_circle(robot, z7, p7, tiny_len)
+    c4, s4 = x.c4, x.s4
+    e = v.lincomb(c_sw, x.n1, s_sw, x.m)
+    z2 = v.lincomb(x.c_al, x.n2, x.s_al, e)
+    d = v.lincomb(x.s_al, x.n2, -x.c_al, e)
 
     flags = (
-        jnp.where(c4_raw > 1 + reach_tol, int(Status.UNREACHABLE_FAR), 0)
-        | jnp.where(c4_raw < -1 - reach_tol, int(Status.UNREACHABLE_NEAR), 0)
-        | jnp.where(rho <= singular * l, int(Status.SHOULDER_SINGULAR), 0)
+        jnp.where(x.c4_raw > 1 + reach_tol, int(Status.UNREACHABLE_FAR), 0)
+        | jnp.where(x.c4_raw < -1 - reach_tol, int(Status.UNREACHABLE_NEAR), 0)
+        | jnp.where(x.rho <= singular * x.length, int(Status.SHOULDER_SINGULAR), 0)
         | jnp.where(s4 < 16 * singular, int(Status.ELBOW_SINGULAR), 0)
         | jnp.where(invalid, int(Status.INVALID_INPUT), 0)
     )

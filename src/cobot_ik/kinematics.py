@@ -1,4 +1,5 @@
-"""Forward kinematics of the paper's DH chain (eqs. 1-4), the wrist centre and its Jacobian J5.
+"""Forward kinematics of the paper's DH chain (eqs. 1-4), the wrist centre and its Jacobian J5,
+and the geometric Jacobian of the tool.
 
 All functions take any leading batch axes and the dtype of their input (float32 or float64).
 Poses are `(..., 4, 4)` homogeneous transforms in metres, joint angles `(..., 7)` in radians in
@@ -17,6 +18,7 @@ from .robot import Robot
 __all__ = [
     "dh_angles",
     "fk",
+    "jacobian",
     "link_frames",
     "manipulability",
     "wrist_center",
@@ -109,6 +111,43 @@ def link_frames(robot: Robot, q) -> jax.Array:
         `fk` when `robot.tool` is the identity.
     """
     return _link_frames(robot, _checks.joints(q))
+
+
+@jax.jit
+def _jacobian(robot: Robot, q: jax.Array) -> jax.Array:
+    robot = robot.astype(q.dtype)
+    chain = _paper_chain(robot, dh_angles(robot, q), 7)
+    _, p = _apply_tool(robot, *chain[-1])  # the tool origin, paper frame
+    base = v.frame_of_matrix(robot.base)
+    # Joint k turns about z_{k-1} through O_{k-1} (O_0 = 0, z_0 = e_z of the paper's frame 0).
+    axes = [((0.0, 0.0, 1.0), (0.0, 0.0, 0.0))] + [(f[2], o) for f, o in chain[:6]]
+    cols = []
+    for k, (z, o) in enumerate(axes):
+        s = robot.sign[..., k]  # d theta_k / d q_k
+        linear = v.frame_vec(base, v.scale(s, v.cross(z, v.sub(p, o))))
+        angular = v.frame_vec(base, v.scale(s, z))
+        cols.append((*linear, *angular))
+    flat = jnp.broadcast_arrays(*[col[r] for r in range(6) for col in cols])
+    return jnp.stack(flat, axis=-1).reshape((*flat[0].shape, 6, 7))
+
+
+def jacobian(robot: Robot, q) -> jax.Array:
+    """Geometric Jacobian of the tool frame in the world (base) frame.
+
+    Column k (joint k = 1..7) is `sign_k [z_{k-1} × (p - O_{k-1}); z_{k-1}]`, with `z_{k-1}`,
+    `O_{k-1}` the axis and origin of DH frame k - 1 (`base · T_{k-1}^0`, frame 0 the base) and
+    `p` the tool origin (`fk(robot, q)[..., :3, 3]`); `sign_k` because
+    `theta_dh = sign * q + offset`.
+
+    Args:
+        robot: the arm.
+        q: joint angles, shape `(..., 7)`, rad, robot convention.
+
+    Returns:
+        `(..., 6, 7)`: rows 0-2 the linear velocity of the tool origin (m/rad), rows 3-5 the
+        angular velocity (rad/rad), both in the world frame, per unit joint rate.
+    """
+    return _jacobian(robot, _checks.joints(q))
 
 
 def _wrist_center_paper(robot: Robot, theta: jax.Array) -> v.Vec:

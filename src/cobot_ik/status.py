@@ -23,6 +23,8 @@ class Status(enum.IntFlag):
         INVALID_INPUT: the pose or the swivel angle held NaN or inf (then `q` is the solution
             for the identity pose), or the rotation block was not orthonormal (only detected
             under `jit`; outside it such input raises `ValueError`).
+        NO_FEASIBLE_SOLUTION: (`solve`) no branch and no swivel angle reaches the pose inside
+            the limits.
 
     Singularities (informational; `q` is exact, but not unique, and ill-conditioned nearby). A
     flag is set when the relevant sine is below `sqrt(eps)` of the dtype (1.5e-8 in float64;
@@ -44,10 +46,15 @@ class Status(enum.IntFlag):
     ELBOW_ON_AXIS = 1 << 5
     OUTSIDE_LIMITS = 1 << 6
     INVALID_INPUT = 1 << 7
+    NO_FEASIBLE_SOLUTION = 1 << 8
 
 
 FAILURE = (
-    Status.UNREACHABLE_FAR | Status.UNREACHABLE_NEAR | Status.OUTSIDE_LIMITS | Status.INVALID_INPUT
+    Status.UNREACHABLE_FAR
+    | Status.UNREACHABLE_NEAR
+    | Status.OUTSIDE_LIMITS
+    | Status.INVALID_INPUT
+    | Status.NO_FEASIBLE_SOLUTION
 )
 """The flags that make `ok` False."""
 

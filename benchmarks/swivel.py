@@ -1,0 +1,149 @@
+"""Throughput and accuracy of the swivel-angle choice on the iiwa 14 (float64).
+
+    python benchmarks/swivel.py [--poses 5000] [--solve 20000] [--repeats 3] [--check 1000]
+
+Poses are FK of configurations drawn uniformly inside the limits. Prints, medians over the
+repeats (compilation excluded):
+- `optimize_swivel` (limit_cost, branch 0) poses/s, and the share of poses within 1e-6 of the
+  minimum of a 3,600-point grid refined by golden section (the acceptance of issue 4);
+- `swivel_grid` (3,600 angles) poses/s and angle evaluations/s;
+- `feasible_swivel` poses/s (one branch);
+- `solve` (8 branches) poses/s, with the share in the limits and the worst FK error;
+- agreement of `feasible_swivel` with a dense sampling of θ on `--check` poses, 8 branches.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
+import cobot_ik as ck  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(__file__))
+from analytic_ik import machine  # noqa: E402
+
+ROBOT = ck.IIWA14
+
+
+def poses(n: int, seed: int) -> jax.Array:
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(np.asarray(ROBOT.q_min), np.asarray(ROBOT.q_max), (n, 7))
+    return ck.fk(ROBOT, q)
+
+
+def timed(fn, repeats: int):
+    out = jax.block_until_ready(fn())  # compile
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = jax.block_until_ready(fn())
+        times.append(time.perf_counter() - start)
+    return out, float(np.median(times))
+
+
+def refined_grid_minimum(T, n=3600, chunk=500, iterations=60):
+    values, oks = [], []
+    for i in range(0, T.shape[0], chunk):
+        g = ck.swivel_grid(ROBOT, T[i : i + chunk], n)
+        values.append(np.asarray(g.value))
+        oks.append(np.asarray(g.ok))
+    ring = np.asarray(g.swivel)
+    values = np.where(np.concatenate(oks), np.concatenate(values), np.inf)
+    k = np.argmin(values, -1)
+    best = values[np.arange(len(k)), k]
+
+    def f(theta):
+        sol = ck.ik(ROBOT, T, jnp.asarray(theta), 0)
+        return np.where(np.asarray(sol.ok), np.asarray(ck.limit_cost(ROBOT, sol.q)), np.inf)
+
+    a, b = ring[k] - 2 * np.pi / n, ring[k] + 2 * np.pi / n
+    r = (np.sqrt(5) - 1) / 2
+    c, d = b - r * (b - a), a + r * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(iterations):
+        left = fc < fd
+        a, b = np.where(left, a, c), np.where(left, d, b)
+        c, d = b - r * (b - a), a + r * (b - a)
+        fc, fd = f(c), f(d)
+    return np.minimum(best, np.minimum(fc, fd)), np.isfinite(best)
+
+
+def sampled_mismatches(T, samples):
+    theta = -np.pi + 2 * np.pi * (np.arange(samples) + 0.5) / samples
+    bad = 0
+    for branch in range(8):
+        iv = ck.feasible_swivel(ROBOT, T, branch)
+        for i in range(T.shape[0]):
+            one = jax.tree.map(lambda x, i=i: x[i], iv)
+            ok = np.asarray(ck.ik(ROBOT, T[i], theta, branch).ok)
+            inside = np.asarray(one.contains(theta[:, None]))
+            ends = np.concatenate([np.asarray(one.lo), np.asarray(one.hi)])[
+                np.tile(np.asarray(one.valid), 2)
+            ]
+            d = np.abs((theta[:, None] - ends[None] + np.pi) % (2 * np.pi) - np.pi)
+            near = np.any(d < 1e-9, axis=-1)
+            bad += int(np.sum((ok != inside) & ~near))
+    return bad
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--poses", type=int, default=5000)
+    parser.add_argument("--solve", type=int, default=20_000)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--check", type=int, default=1000)
+    parser.add_argument("--samples", type=int, default=100_000)
+    args = parser.parse_args()
+    print(machine())
+    T = poses(args.poses, seed=0)
+
+    out, seconds = timed(lambda: ck.optimize_swivel(ROBOT, T), args.repeats)
+    reference, feasible = refined_grid_minimum(T)
+    ok = np.asarray(out.ok)
+    within = np.asarray(out.value)[feasible] <= reference[feasible] + 1e-6
+    rows = [("optimize_swivel, limit_cost", args.poses, seconds)]
+    _, g_seconds = timed(lambda: ck.swivel_grid(ROBOT, T[:500], 3600), args.repeats)
+    rows.append(("swivel_grid, 3,600 angles", 500, g_seconds))
+    _, f_seconds = timed(lambda: ck.feasible_swivel(ROBOT, T), args.repeats)
+    rows.append(("feasible_swivel, one branch", args.poses, f_seconds))
+    Ts = poses(args.solve, seed=1)
+    sol, s_seconds = timed(lambda: ck.solve(ROBOT, Ts), 1)
+    rows.append(("solve, 8 branches", args.solve, s_seconds))
+    print("\n| operation (iiwa14, float64) | batch | time (s) | poses/s |")
+    print("|---|---:|---:|---:|")
+    for name, batch, t in rows:
+        print(f"| {name} | {batch} | {t:.3f} | {batch / t:,.0f} |")
+    print(
+        f"\noptimize_swivel: {within.mean():.2%} of {feasible.sum()} feasible poses within 1e-6 of"
+        f" the refined 3,600-grid minimum; ok False on {np.sum(~ok)} poses, of which"
+        f" {np.sum(~ok & ~feasible)} have no feasible grid point"
+    )
+    qs = np.asarray(sol.q)
+    inside = np.all((qs >= np.asarray(ROBOT.q_min)) & (qs <= np.asarray(ROBOT.q_max)), -1)
+    reached = np.asarray(ck.fk(ROBOT, sol.q))
+    position = np.abs(reached[..., :3, 3] - np.asarray(Ts)[..., :3, 3]).max()
+    rotation = np.asarray(
+        ck.rotation_error(reached[..., :3, :3], np.asarray(Ts)[..., :3, :3])
+    ).max()
+    print(
+        f"solve: ok {np.mean(np.asarray(sol.ok)):.4%}, inside the limits {inside.mean():.4%},"
+        f" worst FK error {position:.1e} m / {rotation:.1e} rad"
+    )
+    if args.check:
+        bad = sampled_mismatches(poses(args.check, seed=2), args.samples)
+        print(
+            f"feasible_swivel vs {args.samples:,}-angle sampling, {args.check} poses x 8"
+            f" branches: {bad} mismatching samples"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,239 @@
+"""Swivel-angle choice: exact feasible intervals, optimisation, the full solve, profiles."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import cobot_ik as ck
+
+from helpers import make_random_robot, random_q
+
+ROBOT = ck.IIWA14
+
+
+def _poses(n, seed):
+    return ck.fk(ROBOT, random_q(ROBOT, n, seed=seed))
+
+
+def _reference_minimum(robot, T, objective, branch, n=3600, iterations=60):
+    """Brute force: the best feasible point of an n-point grid, refined by golden section on
+    the two neighbouring grid cells (infeasible points count as +inf)."""
+    grid = ck.swivel_grid(robot, T, n, objective, branch=branch)
+    values = np.where(np.asarray(grid.ok), np.asarray(grid.value), np.inf)
+    k = np.argmin(values, axis=-1)
+    best = np.take_along_axis(values, k[..., None], -1)[..., 0]
+    ring = np.asarray(grid.swivel)
+
+    def f(theta):
+        sol = ck.ik(robot, T, jnp.asarray(theta), branch)
+        return np.where(np.asarray(sol.ok), np.asarray(objective(robot, sol.q)), np.inf)
+
+    step = 2 * np.pi / n
+    a, b = ring[k] - step, ring[k] + step
+    ratio = (np.sqrt(5) - 1) / 2
+    c, d = b - ratio * (b - a), a + ratio * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(iterations):
+        left = fc < fd
+        a, b = np.where(left, a, c), np.where(left, d, b)
+        c, d = b - ratio * (b - a), a + ratio * (b - a)
+        fc, fd = f(c), f(d)
+    return np.minimum(best, np.minimum(fc, fd)), np.asarray(grid.ok).any(-1)
+
+
+# --- feasible_swivel --------------------------------------------------------------------------
+
+
+def _sampled_agreement(robot, T, samples):
+    """(mismatches, samples checked) of `feasible_swivel` against an IK on `samples` angles,
+    for every branch, skipping the samples within 1e-9 rad of an interval end."""
+    theta = -np.pi + 2 * np.pi * (np.arange(samples) + 0.5) / samples
+    mismatches = 0
+    for branch in range(8):
+        iv = ck.feasible_swivel(robot, T, branch)
+        ok = np.asarray(ck.ik(robot, T[:, None], theta[None, :], branch).ok)
+        inside = np.asarray(
+            jax.vmap(lambda iv: iv.contains(theta))(iv)  # (poses, samples)
+        )
+        lo, hi, valid = (np.asarray(x)[:, None, :] for x in (iv.lo, iv.hi, iv.valid))
+        d = lambda end: np.abs((theta[None, :, None] - end + np.pi) % (2 * np.pi) - np.pi)  # noqa: E731
+        near_end = np.any(valid & ((d(lo) < 1e-9) | (d(hi) < 1e-9)), axis=-1)
+        mismatches += int(np.sum((ok != inside) & ~near_end))
+    return mismatches
+
+
+@pytest.mark.parametrize(
+    "robot", [ROBOT, ck.PAPER_ARM, make_random_robot()], ids=["iiwa14", "paper", "random"]
+)
+def test_feasible_intervals_agree_with_dense_sampling(robot):
+    # 12 poses x 8 branches x 100,000 angles here; benchmarks/swivel.py runs 1,000 poses.
+    q = random_q(robot, 12, seed=2)
+    T = ck.fk(robot, q)
+    assert _sampled_agreement(robot, T, 100_000) == 0
+
+
+def test_feasible_interval_ends_are_exact():
+    T = _poses(300, seed=4)
+    checked = 0
+    for branch in range(8):
+        iv = ck.feasible_swivel(ROBOT, T, branch)
+        valid = np.asarray(iv.valid) & ~np.asarray(iv.whole)[:, None]
+        for end, inward in ((iv.lo, 1), (iv.hi, -1)):
+            end = np.asarray(end)
+            ok_in = np.asarray(ck.ik(ROBOT, T[:, None], end + inward * 1e-9, branch).ok)
+            ok_out = np.asarray(ck.ik(ROBOT, T[:, None], end - inward * 1e-9, branch).ok)
+            assert np.all(ok_in[valid]) and not np.any(ok_out[valid])
+            # The end is a root: some joint sits on its limit there.
+            q = np.asarray(ck.ik(ROBOT, T[:, None], end, branch).q)
+            gap = np.minimum(
+                np.abs(q - np.asarray(ROBOT.q_min)), np.abs(q - np.asarray(ROBOT.q_max))
+            )
+            assert np.all(gap.min(-1)[valid] < 1e-9)
+            checked += valid.sum()
+    assert checked > 1000
+
+
+def test_feasible_set_of_unreachable_poses_is_empty():
+    T = np.array(_poses(20, seed=5))
+    T[:, :3, 3] *= 5.0  # far out of reach
+    iv = ck.feasible_swivel(ROBOT, T)
+    assert np.all(np.asarray(iv.empty))
+    assert np.all(np.asarray(iv.measure) == 0)
+
+
+def test_robot_without_limits_is_feasible_on_the_whole_circle():
+    robot = ck.PAPER_ARM.replace(q_min=np.full(7, -np.pi), q_max=np.full(7, np.pi))
+    iv = ck.feasible_swivel(robot, ck.fk(robot, random_q(robot, 50, seed=6)))
+    assert np.all(np.asarray(iv.whole))
+    np.testing.assert_allclose(np.asarray(iv.measure), 2 * np.pi)
+
+
+# --- optimize_swivel ----------------------------------------------------------------------------
+
+
+def test_optimize_swivel_reaches_the_refined_grid_minimum():
+    T = _poses(600, seed=3)
+    out = ck.optimize_swivel(ROBOT, T)
+    reference, any_feasible = _reference_minimum(ROBOT, T, ck.limit_cost, 0)
+    ok = np.asarray(out.ok)
+    # ok is False only where no swivel angle is feasible, and the answer is then flagged.
+    np.testing.assert_array_equal(ok, any_feasible)
+    good = np.asarray(out.value)[ok] <= reference[ok] + 1e-6
+    assert good.mean() >= 0.995
+    # The answer is a real IK solution: FK gives back the pose, inside the limits.
+    np.testing.assert_allclose(np.asarray(ck.fk(ROBOT, out.q))[ok], np.asarray(T)[ok], atol=1e-12)
+    np.testing.assert_allclose(
+        np.asarray(ck.limit_cost(ROBOT, out.q)), np.asarray(out.value), rtol=1e-12
+    )
+
+
+def test_gradient_of_the_optimum_matches_finite_differences():
+    T = _poses(1, seed=8)
+
+    def scalar(p, pose):
+        out = ck.optimize_swivel(ROBOT, pose.at[:3, 3].add(p), steps=60)
+        return jnp.sum(jnp.sin(out.q))
+
+    for pose in T:
+        g = np.asarray(jax.grad(scalar)(jnp.zeros(3), pose))
+        assert np.all(np.isfinite(g))
+        h = 1e-6
+        fd = [(scalar(h * e, pose) - scalar(-h * e, pose)) / (2 * h) for e in np.eye(3)]
+        np.testing.assert_allclose(g, np.asarray(fd), rtol=1e-3, atol=1e-3)
+
+
+def test_obstacle_on_the_elbow_is_avoided():
+    T = _poses(1, seed=12)[0]
+    q0 = ck.ik(ROBOT, T, 0.0).q
+    elbow = np.asarray(ck.link_frames(ROBOT, q0))[2, :3, 3]  # O3
+    obstacle = ck.objectives.SphereObstacles(centers=elbow[None], radii=np.array([0.05]))
+    assert float(ck.objectives.clearance(ROBOT, q0, obstacle.centers, obstacle.radii)[0]) < 0
+    out = ck.optimize_swivel(ROBOT, T, obstacle)
+    gap = float(ck.objectives.clearance(ROBOT, out.q, obstacle.centers, obstacle.radii)[0])
+    assert bool(out.ok) and gap > 0
+    np.testing.assert_allclose(np.asarray(ck.fk(ROBOT, out.q)), np.asarray(T), atol=1e-12)
+
+
+def test_weighted_objective_and_float32():
+    T = _poses(50, seed=13)
+    objective = ck.objectives.weighted_sum(
+        (1.0, ck.limit_cost), (0.1, ck.objectives.LimitBarrier())
+    )
+    out = ck.optimize_swivel(ROBOT, T.astype(jnp.float32), objective, branch=4)
+    assert out.q.dtype == jnp.float32
+    assert np.all(np.isfinite(np.asarray(out.value)))
+    iv = ck.feasible_swivel(ROBOT, T, 4)
+    np.testing.assert_array_equal(np.asarray(out.ok), ~np.asarray(iv.empty))
+
+
+def test_bad_arguments_raise():
+    T = _poses(2, seed=1)
+    with pytest.raises(ValueError, match="restarts"):
+        ck.optimize_swivel(ROBOT, T, restarts=0)
+    with pytest.raises(ValueError, match="branch"):
+        ck.optimize_swivel(ROBOT, T, branch=9)
+    with pytest.raises(ValueError, match="n must"):
+        ck.swivel_grid(ROBOT, T, 0)
+    with pytest.raises(ValueError):
+        ck.feasible_swivel(ROBOT, np.full((4, 4), np.nan))
+
+
+# --- solve ------------------------------------------------------------------------------------
+
+
+def test_solve_reaches_every_configuration_drawn_inside_the_limits():
+    # 4,000 configurations here; benchmarks/swivel.py runs the 20,000 of the acceptance.
+    q = random_q(ROBOT, 4_000, seed=14)
+    T = ck.fk(ROBOT, q)
+    sol = ck.solve(ROBOT, T)
+    qs = np.asarray(sol.q)
+    assert np.all(np.asarray(sol.ok))
+    assert np.all((qs >= np.asarray(ROBOT.q_min)) & (qs <= np.asarray(ROBOT.q_max)))
+    reached = np.asarray(ck.fk(ROBOT, sol.q))
+    assert np.abs(reached[..., :3, 3] - np.asarray(T)[..., :3, 3]).max() < 1e-9
+    rotation = ck.rotation_error(reached[..., :3, :3], np.asarray(T)[..., :3, :3])
+    assert np.asarray(rotation).max() < 1e-9
+
+
+def test_solve_finds_the_global_minimum_over_branches():
+    T = _poses(100, seed=15)
+    sol = ck.solve(ROBOT, T)
+    per_branch = [_reference_minimum(ROBOT, T, ck.limit_cost, b)[0] for b in range(8)]
+    reference = np.min(per_branch, axis=0)
+    assert np.mean(np.asarray(sol.value) <= reference + 1e-6) >= 0.99
+    np.testing.assert_array_equal(np.asarray(ck.branch_of(ROBOT, sol.q)), np.asarray(sol.branch))
+
+
+def test_solve_reports_no_feasible_solution():
+    T = np.array(_poses(3, seed=16))
+    T[:, :3, 3] *= 5.0
+    sol = ck.solve(ROBOT, T)
+    assert not np.any(np.asarray(sol.ok))
+    assert np.all(np.asarray(sol.status) & int(ck.Status.NO_FEASIBLE_SOLUTION))
+    assert np.all(np.isfinite(np.asarray(sol.q)))
+
+
+# --- profiles ---------------------------------------------------------------------------------
+
+
+def test_profile_keeps_a_paper_path_inside_the_limits():
+    # The paper's curvilinear path on the iiwa 14, shoulder-flipped branch 4: at θ = 0 joint
+    # 7 leaves its limits; the optimised profile keeps every joint inside with a margin.
+    path = ck.paper.curvilinear(ROBOT).path
+    times = jnp.linspace(0.0, float(path.duration), 301)
+    fixed = ck.ik(ROBOT, path.pose(times), 0.0, 4)
+    assert not np.all(np.asarray(fixed.ok))
+    profile = ck.optimize_profile(ROBOT, path, branch=4)
+    q = np.asarray(profile.q)
+    margin = np.minimum(q - np.asarray(ROBOT.q_min), np.asarray(ROBOT.q_max) - q)
+    assert np.all(np.asarray(profile.ok))
+    assert margin.min() > np.radians(5)
+    assert np.abs(np.asarray(profile.q_dot)).max() < 3.0  # rad/s
+    np.testing.assert_allclose(
+        np.asarray(ck.fk(ROBOT, profile.q)), np.asarray(path.pose(profile.times)), atol=1e-12
+    )
+    # q_dot is the derivative of q (central differences of the samples).
+    dt = float(profile.times[1] - profile.times[0])
+    fd = (q[2:] - q[:-2]) / (2 * dt)
+    np.testing.assert_allclose(np.asarray(profile.q_dot)[1:-1], fd, atol=0.02)
