@@ -9,7 +9,8 @@ repeats (compilation excluded):
 - `swivel_grid` (3,600 angles) poses/s and angle evaluations/s;
 - `feasible_swivel` poses/s (one branch);
 - `solve` (8 branches) poses/s, with the share in the limits and the worst FK error;
-- agreement of `feasible_swivel` with a dense sampling of θ on `--check` poses, 8 branches.
+- on `--check` poses: `solve` against the refined 3,600-point grid of all 8 branches, and the
+  agreement of `feasible_swivel` with a `--samples`-angle sampling of θ, 8 branches.
 """
 
 from __future__ import annotations
@@ -49,10 +50,10 @@ def timed(fn, repeats: int):
     return out, float(np.median(times))
 
 
-def refined_grid_minimum(T, n=3600, chunk=500, iterations=60):
+def refined_grid_minimum(T, n=3600, chunk=500, iterations=60, branch=0):
     values, oks = [], []
     for i in range(0, T.shape[0], chunk):
-        g = ck.swivel_grid(ROBOT, T[i : i + chunk], n)
+        g = ck.swivel_grid(ROBOT, T[i : i + chunk], n, branch=branch)
         values.append(np.asarray(g.value))
         oks.append(np.asarray(g.ok))
     ring = np.asarray(g.swivel)
@@ -61,7 +62,7 @@ def refined_grid_minimum(T, n=3600, chunk=500, iterations=60):
     best = values[np.arange(len(k)), k]
 
     def f(theta):
-        sol = ck.ik(ROBOT, T, jnp.asarray(theta), 0)
+        sol = ck.ik(ROBOT, T, jnp.asarray(theta), branch)
         return np.where(np.asarray(sol.ok), np.asarray(ck.limit_cost(ROBOT, sol.q)), np.inf)
 
     a, b = ring[k] - 2 * np.pi / n, ring[k] + 2 * np.pi / n
@@ -76,22 +77,32 @@ def refined_grid_minimum(T, n=3600, chunk=500, iterations=60):
     return np.minimum(best, np.minimum(fc, fd)), np.isfinite(best)
 
 
-def sampled_mismatches(T, samples):
+def sampled_mismatches(T, samples, chunk=8):
+    """Samples where `feasible_swivel` and the IK disagree, over all 8 branches (the samples
+    within 1e-9 rad of an interval end are skipped)."""
     theta = -np.pi + 2 * np.pi * (np.arange(samples) + 0.5) / samples
     bad = 0
     for branch in range(8):
         iv = ck.feasible_swivel(ROBOT, T, branch)
-        for i in range(T.shape[0]):
-            one = jax.tree.map(lambda x, i=i: x[i], iv)
-            ok = np.asarray(ck.ik(ROBOT, T[i], theta, branch).ok)
-            inside = np.asarray(one.contains(theta[:, None]))
-            ends = np.concatenate([np.asarray(one.lo), np.asarray(one.hi)])[
-                np.tile(np.asarray(one.valid), 2)
-            ]
-            d = np.abs((theta[:, None] - ends[None] + np.pi) % (2 * np.pi) - np.pi)
-            near = np.any(d < 1e-9, axis=-1)
+        for i in range(0, T.shape[0], chunk):
+            part = jax.tree.map(lambda x, i=i: x[i : i + chunk, None], iv)
+            ok = np.asarray(ck.ik(ROBOT, T[i : i + chunk, None], theta[None, :], branch).ok)
+            inside = np.asarray(part.contains(theta[None, :]))
+            lo, hi, valid = (np.asarray(x) for x in (part.lo, part.hi, part.valid))
+            near = np.zeros(ok.shape, bool)
+            for end in (lo, hi):
+                d = np.abs((theta[None, :, None] - end + np.pi) % (2 * np.pi) - np.pi)
+                near |= np.any(valid & (d < 1e-9), axis=-1)
             bad += int(np.sum((ok != inside) & ~near))
     return bad
+
+
+def solve_global_gap(T):
+    """Share of poses where `solve` is within 1e-6 of the best over the 8 branches of a
+    3,600-point grid refined by golden section."""
+    sol = ck.solve(ROBOT, T)
+    reference = np.min([refined_grid_minimum(T, branch=b)[0] for b in range(8)], axis=0)
+    return float(np.mean(np.asarray(sol.value) <= reference + 1e-6))
 
 
 def main() -> None:
@@ -138,6 +149,8 @@ def main() -> None:
         f" worst FK error {position:.1e} m / {rotation:.1e} rad"
     )
     if args.check:
+        share = solve_global_gap(poses(args.check, seed=3))
+        print(f"solve: {share:.2%} of {args.check} poses within 1e-6 of the refined 8-branch grid")
         bad = sampled_mismatches(poses(args.check, seed=2), args.samples)
         print(
             f"feasible_swivel vs {args.samples:,}-angle sampling, {args.check} poses x 8"

@@ -129,18 +129,19 @@ def test_optimize_swivel_reaches_the_refined_grid_minimum():
 
 
 def test_gradient_of_the_optimum_matches_finite_differences():
-    T = _poses(1, seed=8)
+    pose = jnp.asarray(_poses(1, seed=8)[0])
 
-    def scalar(p, pose):
-        out = ck.optimize_swivel(ROBOT, pose.at[:3, 3].add(p), steps=60)
-        return jnp.sum(jnp.sin(out.q))
+    def scalar(p):
+        return jnp.sum(jnp.sin(ck.optimize_swivel(ROBOT, pose.at[:3, 3].add(p)).q))
 
-    for pose in T:
-        g = np.asarray(jax.grad(scalar)(jnp.zeros(3), pose))
-        assert np.all(np.isfinite(g))
-        h = 1e-6
-        fd = [(scalar(h * e, pose) - scalar(-h * e, pose)) / (2 * h) for e in np.eye(3)]
-        np.testing.assert_allclose(g, np.asarray(fd), rtol=1e-3, atol=1e-3)
+    g = np.asarray(jax.grad(scalar)(jnp.zeros(3)))
+    assert np.all(np.isfinite(g))
+    # Central differences, the six moved poses in one batch.
+    h = 1e-6
+    moved = np.repeat(np.asarray(pose)[None], 6, axis=0)
+    moved[:, :3, 3] += np.concatenate([np.eye(3), -np.eye(3)]) * h
+    f = np.sum(np.sin(np.asarray(ck.optimize_swivel(ROBOT, moved).q)), axis=-1)
+    np.testing.assert_allclose(g, (f[:3] - f[3:]) / (2 * h), rtol=1e-3, atol=1e-3)
 
 
 def test_obstacle_on_the_elbow_is_avoided():
@@ -182,35 +183,39 @@ def test_bad_arguments_raise():
 # --- solve ------------------------------------------------------------------------------------
 
 
-def test_solve_reaches_every_configuration_drawn_inside_the_limits():
-    # 4,000 configurations here; benchmarks/swivel.py runs the 20,000 of the acceptance.
-    q = random_q(ROBOT, 4_000, seed=14)
-    T = ck.fk(ROBOT, q)
-    sol = ck.solve(ROBOT, T)
-    qs = np.asarray(sol.q)
-    assert np.all(np.asarray(sol.ok))
+@pytest.fixture(scope="module")
+def solved():
+    """`solve` on 4,000 configurations drawn inside the limits and 3 poses out of reach, in one
+    call (benchmarks/swivel.py runs the 20,000 of the acceptance)."""
+    T = np.array(ck.fk(ROBOT, random_q(ROBOT, 4_003, seed=14)))
+    T[-3:, :3, 3] *= 5.0
+    return T, ck.solve(ROBOT, T)
+
+
+def test_solve_reaches_every_configuration_drawn_inside_the_limits(solved):
+    T, sol = solved
+    T, qs, ok = T[:-3], np.asarray(sol.q)[:-3], np.asarray(sol.ok)[:-3]
+    assert np.all(ok)
     assert np.all((qs >= np.asarray(ROBOT.q_min)) & (qs <= np.asarray(ROBOT.q_max)))
-    reached = np.asarray(ck.fk(ROBOT, sol.q))
-    assert np.abs(reached[..., :3, 3] - np.asarray(T)[..., :3, 3]).max() < 1e-9
-    rotation = ck.rotation_error(reached[..., :3, :3], np.asarray(T)[..., :3, :3])
+    reached = np.asarray(ck.fk(ROBOT, qs))
+    assert np.abs(reached[..., :3, 3] - T[..., :3, 3]).max() < 1e-9
+    rotation = ck.rotation_error(reached[..., :3, :3], T[..., :3, :3])
     assert np.asarray(rotation).max() < 1e-9
 
 
-def test_solve_finds_the_global_minimum_over_branches():
-    T = _poses(100, seed=15)
-    sol = ck.solve(ROBOT, T)
+def test_solve_finds_the_global_minimum_over_branches(solved):
+    T, sol = solved
+    T, value = T[:200], np.asarray(sol.value)[:200]
     per_branch = [_reference_minimum(ROBOT, T, ck.limit_cost, b)[0] for b in range(8)]
     reference = np.min(per_branch, axis=0)
-    assert np.mean(np.asarray(sol.value) <= reference + 1e-6) >= 0.99
+    assert np.mean(value <= reference + 1e-6) >= 0.995
     np.testing.assert_array_equal(np.asarray(ck.branch_of(ROBOT, sol.q)), np.asarray(sol.branch))
 
 
-def test_solve_reports_no_feasible_solution():
-    T = np.array(_poses(3, seed=16))
-    T[:, :3, 3] *= 5.0
-    sol = ck.solve(ROBOT, T)
-    assert not np.any(np.asarray(sol.ok))
-    assert np.all(np.asarray(sol.status) & int(ck.Status.NO_FEASIBLE_SOLUTION))
+def test_solve_reports_no_feasible_solution(solved):
+    _, sol = solved
+    assert not np.any(np.asarray(sol.ok)[-3:])
+    assert np.all(np.asarray(sol.status)[-3:] & int(ck.Status.NO_FEASIBLE_SOLUTION))
     assert np.all(np.isfinite(np.asarray(sol.q)))
 
 

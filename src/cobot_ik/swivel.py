@@ -13,8 +13,9 @@ feasible, which `feasible_swivel` gives exactly:
 2. from each start, `steps` of an optax optimizer run on θ, projected back onto the start's
    interval after every step (projected gradient descent: the constraint is met exactly, and
    an optimum on the boundary of the feasible set is reached exactly);
-3. four safeguarded Newton steps (exact second derivative by forward-over-reverse autodiff,
-   step halving, projected, kept only where the objective decreases) polish every result;
+3. four safeguarded Newton steps polish every result (exact second derivative by
+   forward-over-reverse autodiff; the step at full, 1/4, 1/16 and 1/64 length tried at once,
+   projected, the best kept only where the objective decreases);
 4. the best result over the restarts (and over the branches, in `solve`) is returned.
 
 Where no θ is feasible, the same descent runs on the whole circle with `F` plus a quadratic
@@ -62,7 +63,7 @@ DEFAULT_STEPS = 30
 """Optimizer steps from each start."""
 _NEWTON_STEPS = 4
 _MAX_STEP = 0.05  # rad
-_HALVINGS = 0.5 ** np.arange(8)
+_HALVINGS = 0.25 ** np.arange(4)
 _PENALTY = 100.0  # weight of the squared (normalised) limit violation where nothing is feasible
 
 
@@ -205,75 +206,24 @@ def _lowest_local_minima(values: jax.Array, restarts: int):
     return jax.lax.top_k(-key, restarts)[1]
 
 
+def _penalised(robot, T, branch, objective, feasible, theta):
+    """`F(θ)`: the objective at `ik(T, θ, branch)`, plus the limit-violation penalty where no
+    θ is feasible. `theta (..., R)` for `T (..., 4, 4)`."""
+    sol = _ik_one_branch(robot, T[..., None, :, :], theta, branch[..., None])
+    cost = objective(robot, sol.q)
+    return jnp.where(feasible[..., None], cost, cost + _PENALTY * _violation(robot, sol.q))
+
+
 def _optimize(robot, T, branch, dynamic, key, restarts, steps, grid, optimizer):
     """The batched optimisation behind `optimize_swivel` and `solve` (see the module doc)."""
     objective = _join(dynamic, key)
     robot = robot.astype(T.dtype)
     iv = _feasible(robot, T, branch)
-    # The search itself does not carry derivatives (see `_implicit`).
-    robot_c, T_c, dynamic_c, iv_c = jax.lax.stop_gradient((robot, T, dynamic, iv))
-    objective_c = _join(dynamic_c, key)
-    feasible = ~iv_c.empty
-
-    def penalised(robot, T, objective, theta):
-        sol = _ik_one_branch(robot, T[..., None, :, :], theta, branch[..., None])
-        cost = objective(robot, sol.q)
-        return jnp.where(feasible[..., None], cost, cost + _PENALTY * _violation(robot, sol.q))
-
-    def F(theta):
-        return penalised(robot_c, T_c, objective_c, theta)
-
-    def grad_F(theta):
-        g = jax.grad(lambda t: jnp.sum(F(t)))(theta)
-        return jnp.where(jnp.isfinite(g), g, 0)
-
-    # 1. Starts: the lowest local minima of the objective on a projected grid.
-    ring = jnp.linspace(-_PI, _PI, grid, endpoint=False, dtype=T.dtype)
-    seeds, seed_interval = _projection(jnp.broadcast_to(ring, (*T.shape[:-2], grid)), iv_c)
-    pick = _lowest_local_minima(F(seeds), restarts)
-    # And the angles nearest to the elbow-on-axis and wrist singularities: there q1, q3 (q5,
-    # q7) swing fast, and an objective of q can have a sharp minimum no grid resolves.
-    sharp, sharp_interval = _projection(_near_singular_swivels(robot_c, T_c), iv_c)
-    theta0 = jnp.concatenate([jnp.take_along_axis(seeds, pick, axis=-1), sharp], axis=-1)
-    interval = jnp.concatenate(
-        [jnp.take_along_axis(seed_interval, pick, axis=-1), sharp_interval], -1
+    theta, curvature, lo, hi = _search(
+        key, restarts, steps, grid, optimizer, robot, T, branch, dynamic, iv
     )
-    lo, hi = _bounds(iv_c, interval)
-
-    # 2. Projected descent from every start.
-    def step(_, carry):
-        theta, state = carry
-        updates, state = optimizer.update(grad_F(theta), state, theta)
-        theta_next = optax.apply_updates(theta, updates).astype(theta.dtype)
-        return jnp.clip(theta_next, lo, hi), state
-
-    theta, _ = jax.lax.fori_loop(0, steps, step, (theta0, optimizer.init(theta0)))
-    theta = jnp.where(F(theta) <= F(theta0), theta, theta0)
-
-    # 3. Newton polish: first-order steps stall a little short of a sharp minimum. A few
-    # safeguarded Newton steps (exact F'' by forward-over-reverse; the step, at most
-    # `_MAX_STEP`, is halved up to 7 times and kept only where it lowers F) finish the job.
-    def newton(_, theta):
-        g, curvature = jax.jvp(grad_F, (theta,), (jnp.ones_like(theta),))
-        full = jnp.where(curvature > 0, -g / jnp.where(curvature > 0, curvature, 1), -g)
-        full = jnp.clip(full, -_MAX_STEP, _MAX_STEP)
-        trials = jnp.clip(
-            theta[..., None] + full[..., None] * _HALVINGS.astype(theta.dtype),
-            lo[..., None],
-            hi[..., None],
-        )
-        values = jax.vmap(F, in_axes=-1, out_axes=-1)(trials)
-        best = jnp.argmin(values, axis=-1)[..., None]
-        better = jnp.take_along_axis(values, best, -1)[..., 0] < F(theta)
-        return jnp.where(better, jnp.take_along_axis(trials, best, -1)[..., 0], theta)
-
-    theta = jax.lax.fori_loop(0, _NEWTON_STEPS, newton, theta)
-
-    # 4. The best start.
-    best = jnp.argmin(F(theta), axis=-1)[..., None]
-    theta = jnp.take_along_axis(theta, best, axis=-1)
-    lo, hi = jnp.take_along_axis(lo, best, axis=-1), jnp.take_along_axis(hi, best, axis=-1)
-    theta = _implicit(penalised, robot, T, objective, iv, theta, lo, hi)
+    penalised = functools.partial(_penalised, branch=branch, feasible=~iv.empty)
+    theta = _implicit(penalised, robot, T, objective, iv, theta, curvature, lo, hi)
     sol = _ik_one_branch(robot, T[..., None, :, :], theta, branch[..., None])
     # Rounding can leave a joint 1e-16 rad past a limit at an interval end: clamp it (FK moves
     # by as little).
@@ -285,17 +235,98 @@ def _optimize(robot, T, branch, dynamic, key, restarts, steps, grid, optimizer):
     )
 
 
-def _implicit(penalised, robot, T, objective, iv, theta, lo, hi):
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1, 2, 3, 4))
+def _search(key, restarts, steps, grid, optimizer, robot, T, branch, dynamic, iv):
+    """Steps 1-4 of the module doc: `(theta, F_θθ, lo, hi)`, each `(..., 1)`, of the best start.
+
+    Not differentiated (its JVP is zero, so AD never traces the loops): the derivatives of the
+    optimum come from `_implicit`."""
+    objective = _join(dynamic, key)
+    feasible = ~iv.empty
+
+    def F(theta):
+        return _penalised(robot, T, branch, objective, feasible, theta)
+
+    def grad_F(theta):
+        g = jax.grad(lambda t: jnp.sum(F(t)))(theta)
+        return jnp.where(jnp.isfinite(g), g, 0)
+
+    # 1. Starts: the lowest local minima of the objective on a projected grid, and the angles
+    # nearest to the elbow-on-axis and wrist singularities: there q1, q3 (q5, q7) swing fast,
+    # and an objective of q can have a sharp minimum no grid resolves. (One IK for all.)
+    ring = jnp.linspace(-_PI, _PI, grid, endpoint=False, dtype=T.dtype)
+    ring = jnp.broadcast_to(ring, (*T.shape[:-2], grid))
+    starts = jnp.concatenate([ring, _near_singular_swivels(robot, T)], axis=-1)
+    starts, start_interval = _projection(starts, iv)
+    start_values = F(starts)
+    minima = _lowest_local_minima(start_values[..., :grid], restarts)
+    sharp = jnp.broadcast_to(grid + jnp.arange(4, dtype=minima.dtype), (*minima.shape[:-1], 4))
+    pick = jnp.concatenate([minima, sharp], axis=-1)
+    theta0 = jnp.take_along_axis(starts, pick, axis=-1)
+    value0 = jnp.take_along_axis(start_values, pick, axis=-1)
+    lo, hi = _bounds(iv, jnp.take_along_axis(start_interval, pick, axis=-1))
+
+    # 2. Projected descent from every start.
+    def step(_, carry):
+        theta, state = carry
+        updates, state = optimizer.update(grad_F(theta), state, theta)
+        theta_next = optax.apply_updates(theta, updates).astype(theta.dtype)
+        return jnp.clip(theta_next, lo, hi), state
+
+    theta, _ = jax.lax.fori_loop(0, steps, step, (theta0, optimizer.init(theta0)))
+    value = F(theta)
+    theta, value = jnp.where(value <= value0, theta, theta0), jnp.minimum(value, value0)
+
+    # 3. Newton polish: first-order steps stall a little short of a sharp minimum. A few
+    # safeguarded Newton steps (exact F'' by forward-over-reverse; the step, at most
+    # `_MAX_STEP`, tried at full, 1/4, 1/16 and 1/64 length, the best kept where it lowers F)
+    # finish the job.
+    def newton(_, carry):
+        theta, value = carry
+        g, curvature = jax.jvp(grad_F, (theta,), (jnp.ones_like(theta),))
+        full = jnp.where(curvature > 0, -g / jnp.where(curvature > 0, curvature, 1), -g)
+        full = jnp.clip(full, -_MAX_STEP, _MAX_STEP)
+        trials = jnp.clip(
+            theta[..., None] + full[..., None] * _HALVINGS.astype(theta.dtype),
+            lo[..., None],
+            hi[..., None],
+        )
+        values = jax.vmap(F, in_axes=-1, out_axes=-1)(trials)
+        best = jnp.argmin(values, axis=-1)[..., None]
+        trial, trial_value = (jnp.take_along_axis(x, best, -1)[..., 0] for x in (trials, values))
+        better = trial_value < value
+        return jnp.where(better, trial, theta), jnp.where(better, trial_value, value)
+
+    theta, value = jax.lax.fori_loop(0, _NEWTON_STEPS, newton, (theta, value))
+
+    # 4. The best start.
+    best = jnp.argmin(value, axis=-1)[..., None]
+    theta = jnp.take_along_axis(theta, best, axis=-1)
+    lo, hi = jnp.take_along_axis(lo, best, axis=-1), jnp.take_along_axis(hi, best, axis=-1)
+    _, curvature = jax.jvp(grad_F, (theta,), (jnp.ones_like(theta),))
+    return theta, curvature, lo, hi
+
+
+@_search.defjvp
+def _search_jvp(key, restarts, steps, grid, optimizer, primals, tangents):
+    out = _search(key, restarts, steps, grid, optimizer, *primals)
+    return out, tuple(jnp.zeros_like(x) for x in out)
+
+
+def _implicit(penalised, robot, T, objective, iv, theta, curvature, lo, hi):
     """`theta (..., 1)` unchanged in value, with the derivative of the optimum: at an interval
     end (where the projection holds it) that end's derivative, elsewhere `-F_θx / F_θθ` for
-    every input x (implicit function theorem on `F_θ(θ*, x) = 0`)."""
+    every input x (implicit function theorem on `F_θ(θ*, x) = 0`). `curvature` is F_θθ at
+    `theta`, computed without derivatives."""
     theta = jax.lax.stop_gradient(theta)
-
-    def grad_F(t):  # carries the derivatives with respect to robot, T and objective
-        return jax.grad(lambda t: jnp.sum(penalised(robot, T, objective, t)))(t)
-
-    g, curvature = jax.jvp(grad_F, (theta,), (jnp.ones_like(theta),))
-    curvature = jax.lax.stop_gradient(curvature)
+    # F_θ by forward mode in θ (each pose's F depends on its own θ only), carrying the
+    # derivatives with respect to robot, T and the objective: the caller's reverse pass is then
+    # reverse-over-forward, the cheap second order.
+    _, g = jax.jvp(
+        lambda t: penalised(robot, T, objective=objective, theta=t),
+        (theta,),
+        (jnp.ones_like(theta),),
+    )
     tiny = 64 * float(jnp.finfo(theta.dtype).eps)
     convex = curvature > tiny
     interior = theta - (g - jax.lax.stop_gradient(g)) / jnp.where(convex, curvature, jnp.inf)
