@@ -1,0 +1,327 @@
+"""Matplotlib figures: swivel objectives, feasible swivel sets, joint histories.
+
+Every function draws into a new `matplotlib.figure.Figure` (not pyplot's global state; it never
+calls `plt.show`) or into the axes given as `ax`, and returns the figure: in a notebook a figure
+that is a cell's value displays itself, elsewhere call `fig.savefig(...)`. Inputs are NumPy or
+JAX arrays in the library's units (rad, rad/s, s); the plots show degrees.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+
+from .feasible import SwivelIntervals
+from .robot import Robot
+
+__all__ = ["joint_speeds", "joint_trajectories", "swivel_objective", "swivel_profile"]
+
+_FEASIBLE = dict(color="tab:green", alpha=0.22, linewidth=0)
+_LIMIT = dict(color="tab:red", linestyle="--", linewidth=1.0)
+
+
+def _wrap_deg(theta) -> np.ndarray:
+    """Angles (rad) in degrees, wrapped into [-180, 180)."""
+    return np.mod(np.degrees(np.asarray(theta, float)) + 180.0, 360.0) - 180.0
+
+
+def _break_jumps(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`(x, y)` with a NaN inserted where the wrapped angle `y` (deg) jumps by more than 180°,
+    so that no line is drawn across the ±180° seam."""
+    jump = np.flatnonzero(np.abs(np.diff(y)) > 180.0) + 1
+    return np.insert(x.astype(float), jump, np.nan), np.insert(y, jump, np.nan)
+
+
+def _interval_pieces(lo: float, hi: float) -> list[tuple[float, float]]:
+    """One interval `[lo, hi]` (rad, `lo` in [-π, π), `hi <= lo + 2π`) as pieces in degrees
+    inside [-180, 180]: split in two at 180° where `hi > π`."""
+    a, b = np.degrees(lo), np.degrees(hi)
+    if b <= 180.0:
+        return [(a, b)]
+    return [(a, 180.0), (-180.0, b - 360.0)]
+
+
+def _inside(intervals: SwivelIntervals, theta: np.ndarray) -> np.ndarray:
+    """`(..., S)` bool: `theta (..., S)` (rad) lies in the intervals of batch shape `(S,)`."""
+    lo, hi = np.asarray(intervals.lo, float), np.asarray(intervals.hi, float)
+    valid, whole = np.asarray(intervals.valid, bool), np.asarray(intervals.whole, bool)
+    offset = np.mod(theta[..., None] - lo, 2 * np.pi)
+    return np.any(valid & (offset <= hi - lo), axis=-1) | whole
+
+
+def _new_axes(ax: Axes | None, figsize=(7.5, 3.6)) -> tuple[Figure, Axes]:
+    if ax is not None:
+        return ax.figure, ax
+    fig = Figure(figsize=figsize, layout="constrained")
+    return fig, fig.add_subplot()
+
+
+def swivel_objective(
+    swivel,
+    value,
+    intervals: SwivelIntervals | None = None,
+    *,
+    ax: Axes | None = None,
+    label: str | None = None,
+    optimum=None,
+    ylabel: str = "objective",
+) -> Figure:
+    """A function of the swivel angle for one pose, with its feasible set shaded.
+
+    Args:
+        swivel: `(n,)` swivel angles, rad (any range: wrapped into [-180°, 180°) and sorted).
+        value: `(n,)` the objective (or any quantity) at each angle.
+        intervals: the `SwivelIntervals` of ONE pose (`lo`, `hi`, `valid` of shape `(12,)`,
+            `whole` of shape `()`), e.g. `feasible_swivel(robot, T, branch)` for a `(4, 4)`
+            `T`; each interval is shaded, an interval with `hi > π` wrapped around ±180°.
+        ax: draw into these axes instead of a new figure.
+        label: legend label of the curve.
+        optimum: optional `(swivel, value)` (rad, value) to mark with a star.
+        ylabel: the y axis label.
+
+    Returns:
+        The figure.
+    """
+    x = _wrap_deg(swivel).ravel()
+    y = np.asarray(value, float).ravel()
+    if x.shape != y.shape:
+        raise ValueError(f"swivel and value must have the same size, got {x.size} and {y.size}.")
+    order = np.argsort(x)
+    fig, ax = _new_axes(ax)
+    if intervals is not None:
+        lo, hi = np.asarray(intervals.lo, float), np.asarray(intervals.hi, float)
+        valid = np.asarray(intervals.valid, bool)
+        if lo.ndim != 1 or np.ndim(intervals.whole) != 0:
+            raise ValueError(
+                f"intervals must be those of one pose (lo of shape (12,)), got {lo.shape}."
+            )
+        pieces = [
+            p for a, b in zip(lo[valid], hi[valid], strict=True) for p in _interval_pieces(a, b)
+        ]
+        for k, (a, b) in enumerate(pieces):
+            ax.axvspan(a, b, **_FEASIBLE, label="feasible" if k == 0 else None)
+    ax.plot(x[order], y[order], color="tab:blue", linewidth=1.5, label=label)
+    if optimum is not None:
+        theta, best = optimum
+        ax.plot(
+            float(_wrap_deg(theta)),
+            float(best),
+            marker="*",
+            markersize=14,
+            color="tab:orange",
+            markeredgecolor="black",
+            linestyle="none",
+            label="optimum",
+        )
+    ax.set_xlim(-180, 180)
+    ax.set_xticks(np.arange(-180, 181, 45))
+    ax.set_xlabel("swivel angle θ (deg)")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="best", fontsize="small")
+    return fig
+
+
+def swivel_profile(
+    times,
+    swivel,
+    intervals: SwivelIntervals | None = None,
+    *,
+    ax: Axes | None = None,
+    labels: Sequence[str] | None = None,
+    n_grid: int = 720,
+) -> Figure:
+    """Swivel angles along a path against time, over the feasible set of every sample.
+
+    Samples of a curve that lie outside the feasible set at their time are marked with a cross
+    (for the curves sampled at the times of `intervals`).
+
+    Args:
+        times: `(S,)` s, the times of `intervals` (and of `swivel`, unless given per curve).
+        swivel: `(S,)` rad (continuous or wrapped; drawn wrapped into [-180°, 180°)), or a
+            sequence of `(S_k,)` arrays, several curves; then `times` may be a matching
+            sequence of `(S_k,)` arrays (and `intervals` belongs to the first).
+        intervals: `SwivelIntervals` with batch shape `(S,)` (`lo`, `hi`, `valid` of shape
+            `(S, 12)`), e.g. `feasible_swivel(robot, path.pose(times), branch)`: the feasible
+            (t, θ) region is shaded, sampled on `n_grid` swivel angles.
+        ax: draw into these axes instead of a new figure.
+        labels: legend labels, one per curve.
+
+    Returns:
+        The figure.
+    """
+    curves, curve_times = _as_list(swivel, times)
+    fig, ax = _new_axes(ax, figsize=(7.5, 3.8))
+    t_band = np.asarray(curve_times[0], float)
+    if intervals is not None:
+        shape = np.shape(intervals.lo)
+        if shape != (t_band.size, shape[-1]):
+            raise ValueError(f"intervals must have batch shape ({t_band.size},), got {shape[:-1]}.")
+        theta = np.linspace(-np.pi, np.pi, n_grid + 1)
+        feasible = _inside(intervals, np.broadcast_to(theta[:, None], (theta.size, t_band.size)))
+        ax.contourf(
+            t_band,
+            np.degrees(theta),
+            feasible.astype(float),
+            levels=[0.5, 1.5],
+            colors=[_FEASIBLE["color"]],
+            alpha=_FEASIBLE["alpha"],
+        )
+        ax.fill_between([], [], **_FEASIBLE, label="feasible")  # legend entry
+    marked = False
+    for k, (t, s) in enumerate(zip(curve_times, curves, strict=True)):
+        x, y = _break_jumps(t, _wrap_deg(s))
+        ax.plot(x, y, linewidth=1.8, label=None if labels is None else labels[k])
+        if intervals is not None and t.shape == t_band.shape and np.allclose(t, t_band):
+            out = ~_inside(intervals, np.asarray(s, float))
+            ax.plot(
+                t[out],
+                _wrap_deg(s)[out],
+                "x",
+                color="black",
+                markersize=4,
+                markeredgewidth=0.8,
+                label=None if marked or not out.any() else "outside the feasible set",
+            )
+            marked = marked or bool(out.any())
+    ax.set_ylim(-180, 180)
+    ax.set_yticks(np.arange(-180, 181, 45))
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("swivel angle θ (deg)")
+    ax.grid(alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="best", fontsize="small")
+    return fig
+
+
+def _as_list(values, times) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """One curve or a sequence of curves, with their times (one shared array or one each)."""
+    single = not isinstance(values, list | tuple)
+    values = [np.asarray(values)] if single else [np.asarray(v) for v in values]
+    if isinstance(times, list | tuple):
+        times = [np.asarray(t, float) for t in times]
+    else:
+        times = [np.asarray(times, float)] * len(values)
+    if len(times) != len(values):
+        raise ValueError(f"got {len(values)} curves but {len(times)} time arrays.")
+    for t, v in zip(times, values, strict=True):
+        if t.ndim != 1 or v.ndim == 0 or v.shape[0] != t.size:
+            raise ValueError(f"times of shape {t.shape} do not match values of shape {v.shape}.")
+    return values, times
+
+
+def _joint_grid(times, values, bounds, *, labels, ax, unit, title, bound_label) -> Figure:
+    """Seven subplots (4 x 2, the eighth holds the legend), one joint each, in degrees."""
+    curves, curve_times = _as_list(values, times)
+    for v in curves:
+        if v.ndim != 2 or v.shape[-1] != 7:
+            raise ValueError(f"expected joint values of shape (n, 7), got {v.shape}.")
+    if labels is not None and len(labels) != len(curves):
+        raise ValueError(f"got {len(labels)} labels for {len(curves)} trajectories.")
+    if ax is None:
+        fig = Figure(figsize=(10.0, 8.0), layout="constrained")
+        grid = fig.subplots(4, 2, sharex=True)
+        axes = list(grid.ravel()[:7])
+        legend_ax = grid.ravel()[7]
+        legend_ax.axis("off")
+        if title:
+            fig.suptitle(title)
+    else:
+        axes = list(ax)
+        if len(axes) < 7:
+            raise ValueError(f"ax must be a sequence of 7 or 8 Axes, got {len(axes)}.")
+        fig = axes[0].figure
+        legend_ax = axes[7] if len(axes) > 7 else None
+        axes = axes[:7]
+    for k, (t, v) in enumerate(zip(curve_times, curves, strict=True)):
+        for j in range(7):
+            label = None if labels is None else labels[k]
+            axes[j].plot(t, np.degrees(v[:, j]), linewidth=1.4, label=label)
+    if bounds is not None:
+        lower, upper = (np.broadcast_to(np.degrees(np.asarray(b, float)), (7,)) for b in bounds)
+        for j in range(7):
+            axes[j].axhline(lower[j], **_LIMIT, label=bound_label)
+            axes[j].axhline(upper[j], **_LIMIT)
+    for j in range(7):
+        axes[j].set_ylabel(f"q{j + 1} ({unit})")
+        axes[j].grid(alpha=0.3)
+    for a in axes[5:7]:
+        a.set_xlabel("t (s)")
+        a.xaxis.set_tick_params(labelbottom=True)
+    handles, names = axes[0].get_legend_handles_labels()
+    if handles:
+        if legend_ax is not None:
+            legend_ax.legend(handles, names, loc="center", frameon=False)
+        else:
+            axes[0].legend(fontsize="small")
+    return fig
+
+
+def joint_trajectories(
+    times,
+    q,
+    robot: Robot | None = None,
+    *,
+    labels: Sequence[str] | None = None,
+    ax: Sequence[Axes] | None = None,
+    title: str | None = None,
+) -> Figure:
+    """Joint angles against time, one subplot per joint, with the limits dashed.
+
+    Args:
+        times: `(n,)` s; or a sequence of `(n_k,)` arrays, one per trajectory of `q`.
+        q: `(n, 7)` joint angles, rad; or a sequence of `(n_k, 7)` arrays, overlaid.
+        robot: if given, its `q_min`, `q_max` are drawn as dashed lines.
+        labels: legend labels, one per trajectory.
+        ax: axes to draw into instead of a new figure: 7, one per joint, or 8, the last for the
+            legend (`fig.axes` of an earlier figure of this function, to overlay).
+        title: the figure's title.
+
+    Returns:
+        The figure (4 x 2 subplots in degrees; the eighth panel holds the legend).
+    """
+    bounds = None if robot is None else (robot.q_min, robot.q_max)
+    return _joint_grid(
+        times, q, bounds, labels=labels, ax=ax, unit="deg", title=title, bound_label="limits"
+    )
+
+
+def joint_speeds(
+    times,
+    q_dot,
+    max_speed=None,
+    *,
+    labels: Sequence[str] | None = None,
+    ax: Sequence[Axes] | None = None,
+    title: str | None = None,
+) -> Figure:
+    """Joint velocities against time, one subplot per joint.
+
+    Args:
+        times: `(n,)` s; or a sequence of `(n_k,)` arrays, one per trajectory of `q_dot`.
+        q_dot: `(n, 7)` joint velocities, rad/s; or a sequence of `(n_k, 7)` arrays.
+        max_speed: optional speed limit, rad/s, scalar or `(7,)`: `±max_speed` dashed.
+        labels: legend labels, one per trajectory.
+        ax: 7 or 8 axes to draw into instead of a new figure (as in `joint_trajectories`).
+        title: the figure's title.
+
+    Returns:
+        The figure (4 x 2 subplots in deg/s; the eighth panel holds the legend).
+    """
+    bounds = None
+    if max_speed is not None:
+        bounds = (-np.asarray(max_speed, float), np.asarray(max_speed, float))
+    return _joint_grid(
+        times,
+        q_dot,
+        bounds,
+        labels=labels,
+        ax=ax,
+        unit="deg/s",
+        title=title,
+        bound_label="speed limit",
+    )
