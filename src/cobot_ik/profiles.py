@@ -128,8 +128,10 @@ def _profile(robot, path, branch, dynamic, key, knots, samples, steps, weights, 
     barrier = LimitBarrier(margin)
 
     def trajectory(values):
+        second = _spline_second_derivatives(knot_times, values[:, None])[:, 0]
+
         def at(t):
-            theta = _spline_at(knot_times, values, t)
+            theta = _spline_eval(knot_times, values, second, t)
             sol = _ik_one_branch(robot, path.pose(t), theta, branch)
             return sol.q, (theta, sol.ok)
 
