@@ -103,6 +103,10 @@ def test_bad_arguments_raise():
         exp.run(integrator="leapfrog")
     with pytest.raises(ValueError, match="dt"):
         exp.run(dt=0.0)
+    with pytest.raises(ValueError, match="stable"):
+        exp.run(dt=0.01)  # K dt = 4 with the default gain: Euler diverges
+    with pytest.raises(ValueError, match="stable"):
+        exp.run(dt=0.01, gain=300.0, integrator="rk4")
     with pytest.raises(ValueError, match="q0"):
         ck.track(exp.robot, exp.path, np.zeros(6))
 

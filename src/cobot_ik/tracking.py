@@ -49,6 +49,9 @@ DEFAULT_W0 = 5e-3
 """w0 of eq. 19: damping starts below this manipulability (m³)."""
 
 _INTEGRATORS = ("euler", "rk4")
+# The wrist error obeys ė = -K e under eq. 18; a step of K dt beyond the integrator's stability
+# interval on the negative real axis makes it grow instead (Euler: 2, classical RK4: 2.785).
+_STABLE_GAIN_STEP = {"euler": 2.0, "rk4": 2.785}
 
 
 class TrackResult(NamedTuple):
@@ -273,7 +276,9 @@ def track(
             the path's first pose at `swivel` and `branch`.
         swivel, branch: used only to choose the default `q0`.
         dt: time step, s (default 1 ms).
-        gain: K of eq. 18, 1/s (scalar); default `DEFAULT_GAIN`.
+        gain: K of eq. 18, 1/s (scalar); default `DEFAULT_GAIN`. The step must keep
+            `gain * dt` below 2 ("euler") or 2.785 ("rk4"), where the discrete error dynamics
+            are stable; larger products raise `ValueError`.
         eps0, w0: ε0 (m²) and w0 (m³) of eq. 19; defaults `DEFAULT_EPS0`, `DEFAULT_W0`.
         null_space: optional `z0(robot, q) -> (..., 4)` (rad/s), added through
             `(I - J5⁺ J5) z0` (eq. 18).
@@ -296,6 +301,12 @@ def track(
         raise ValueError("null_space is only supported with method='decoupled'.")
     if not dt > 0:
         raise ValueError(f"dt must be positive (s), got {dt}.")
+    if _checks.is_concrete(gain) and np.any(np.asarray(gain) * dt >= _STABLE_GAIN_STEP[integrator]):
+        raise ValueError(
+            f"gain * dt = {np.max(np.asarray(gain)) * dt:g} must be below"
+            f" {_STABLE_GAIN_STEP[integrator]} for the {integrator} step to be stable (the error"
+            " obeys de/dt = -K e); reduce dt or the gain."
+        )
     if steps is None:
         if not _checks.is_concrete(path.duration):
             raise ValueError("path.duration is traced: give the number of steps as `steps=`.")
