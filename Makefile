@@ -19,7 +19,7 @@ $(VENV)/.installed-dev: $(BIN)/python pyproject.toml
 	touch $@ $(VENV)/.installed
 
 demo: $(VENV)/.installed
-	$(BIN)/cobot-ik demo
+	$(BIN)/cobot-ik demo --out figures
 
 lint: $(VENV)/.installed-dev
 	$(BIN)/ruff check .

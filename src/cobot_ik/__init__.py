@@ -6,6 +6,7 @@ from .analytic import branch_of as branch_of
 from .analytic import ik as ik
 from .analytic import ik_all as ik_all
 from .analytic import swivel_of as swivel_of
+from .batching import solve_in_chunks as solve_in_chunks
 from .feasible import SwivelIntervals as SwivelIntervals
 from .feasible import feasible_swivel as feasible_swivel
 from .kinematics import dh_angles as dh_angles

@@ -1,150 +1,499 @@
 """The `cobot-ik` command line.
 
-    cobot-ik demo [--robot NAME] [--n N] [--seed S] [--paths P]
+    cobot-ik solve POSES [--swivel θ [--branch B] | --objective NAME] [--robot R] -o OUT
+    cobot-ik track PATH [--swivel θ0] [--branch B] [--dt DT] [--robot R] -o OUT
+    cobot-ik demo [--robot NAME] [--n N] [--seed S] [--paths P] [--out DIR]
 
-`demo` solves the analytic IK for a batch of random reachable poses and prints the round-trip
-error and the throughput, then tracks the paper's three experiments (batched, with
-perturbations) and prints their errors beside the paper's 2.5e-6 m.
+`solve` solves the inverse kinematics of a file of poses: the analytic IK at one swivel angle
+and branch (`--swivel`), or the best configuration inside the joint limits over all swivel
+angles and branches by an objective (`ck.solve`). `track` follows a sampled path with the
+paper's Jacobian method (`ck.track`). `demo` solves the analytic IK for a batch of random
+reachable poses and prints the round-trip error and the throughput, then tracks the paper's
+three experiments (batched, with perturbations), prints their errors beside the paper's
+2.5e-6 m and writes their figures and an animation into `--out` (see `cobot_ik._demo`).
+File formats: `cobot-ik solve --help`, `cobot-ik track --help`.
+
+Bad input (a missing or malformed file, a bad option) ends the command with exit status 1
+(2 for a usage error) and one line on stderr, `cobot-ik: error: ...`; input is read and
+checked before any JAX computation.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import math
 import sys
-import time
+
+import jax
 
 ROBOT_NAMES = ("paper", "iiwa7", "iiwa14")
 
 
-def _robot(name: str):
-    import cobot_ik as ck
+# --- solve and track ----------------------------------------------------------------------------
 
-    return {"paper": ck.PAPER_ARM, "iiwa7": ck.IIWA7, "iiwa14": ck.IIWA14}[name]
+ROBOT_HELP = (
+    "a preset, paper (default), iiwa7 or iiwa14, or a .toml/.json file with the fields of"
+    " cobot_ik.Robot: d1, d3, d5, d7 (m, required), q_min, q_max (7 numbers each, rad; default"
+    " ±π), sign, offset (7 numbers), base, tool (4x4 lists), name"
+)
+
+POSE_FORMATS = """\
+pose files:
+  .npy   an (N, 4, 4) float array of rigid transforms, metres, base frame.
+  .csv   a header line, then one pose per line, comma-separated: columns x, y, z (m) and
+         either phi, theta, psi (ZYZ Euler angles, rad: R = Rz(phi) Ry(theta) Rz(psi), the
+         paper's φ1, φ2, φ3) or qw, qx, qy, qz (a quaternion w + xi + yj + zk, normalised;
+         zero is rejected). Names are case-insensitive, in any order; other columns are
+         ignored.
+"""
+
+SOLVE_EPILOG = (
+    POSE_FORMATS
+    + """
+output (by the extension of OUT):
+  .npy   the (N, 7) float64 joint angles (rad), and beside it <name>.status.npy, a structured
+         array of N records (ok bool, status int32, swivel float64 rad, branch int32).
+  .csv   columns q1..q7 (rad), ok (0/1), status, swivel (rad), branch.
+swivel is in (-π, π].
+status is the bit set of cobot_ik.Status (UNREACHABLE_FAR 1, UNREACHABLE_NEAR 2,
+SHOULDER_SINGULAR 4, ELBOW_SINGULAR 8, WRIST_SINGULAR 16, ELBOW_ON_AXIS 32, OUTSIDE_LIMITS 64,
+INVALID_INPUT 128, NO_FEASIBLE_SOLUTION 256); ok = 0 marks a pose not reached inside the limits
+(not an error). With --swivel, swivel and branch are the ones given; otherwise the ones found.
+
+objectives (--objective, for the search over swivel angles and branches):
+{objectives}
+
+examples:
+  cobot-ik solve poses.npy --robot iiwa14 -o q.npy
+  cobot-ik solve poses.csv --swivel 0.5 --branch 2 -o q.csv
+  cobot-ik solve poses.csv --objective barrier --robot my_arm.toml -o q.csv
+
+Compilation takes a few seconds for --swivel and about half a minute for the search; set
+JAX_COMPILATION_CACHE_DIR to a directory to keep compiled programs between runs.
+"""
+)
+
+TRACK_EPILOG = """\
+path files:
+  .csv   as the pose files of `cobot-ik solve` (x, y, z and phi, theta, psi or qw, qx, qy, qz)
+         with a time column t (s), strictly increasing.
+  .npz   arrays t (n,) s, strictly increasing, and T (n, 4, 4) rigid transforms (m).
+The n >= 2 samples are interpolated by cobot_ik.SampledPath (C2 splines through every sample).
+The path starts at the first sample's time; the output keeps that time base.
+
+output (by the extension of OUT):
+  .csv   columns t (s), q1..q7 (rad), position_error (m), rotation_error (rad),
+         wrist_error (m), manipulability (m³), one row per step.
+  .npz   the fields of cobot_ik.TrackResult: t (n,), q (n, 7), qd (n, 7), wrist_error,
+         position_error, rotation_error, manipulability, damping (n,).
+
+The tracker starts from the analytic IK of the first pose at --swivel and --branch.
+
+examples:
+  cobot-ik track path.csv --robot iiwa14 -o trajectory.csv
+  cobot-ik track path.npz --swivel 1.0 --dt 5e-4 --integrator rk4 -o trajectory.npz
+"""
+
+OBJECTIVES = {
+    "limit": "joint-limit cost Σ ((q - mid) / half range)² (limit_cost), the default",
+    "barrier": "0 away from the joint limits, steep near them (LimitBarrier())",
+    "manipulability": "-sqrt(det J Jᵀ) of the tool (manipulability_cost)",
+    "wrist-manipulability": "-sqrt(det J5 J5ᵀ) of the wrist centre",
+    "singularity": "sum of the three costs below",
+    "shoulder-singularity": "nearness of the wrist centre to the z0 axis",
+    "elbow-singularity": "nearness to a stretched or folded elbow (sin t4 = 0)",
+    "wrist-singularity": "nearness to sin t6 = 0",
+    "elbow-up": "the elbow above the shoulder-wrist line (ElbowPreference())",
+}
+
+NULL_SPACE = ("joint-limits", "manipulability")
+SOLVE_CHUNK = 4_096  # ck.solve holds about 0.2 MB of intermediates per pose
+IK_CHUNK = 100_000
+TRACK_CHUNK = 10_000
 
 
-def _median_seconds(fn, *args, repeats: int = 3) -> float:
-    import jax
+def _objective(name: str):
+    """The objective of an `--objective` name (see OBJECTIVES)."""
+    from . import objectives as o
 
-    jax.block_until_ready(fn(*args))  # compile and warm up
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        times.append(time.perf_counter() - start)
-    return sorted(times)[len(times) // 2]
+    singularity = (
+        o.shoulder_singularity_cost,
+        o.elbow_singularity_cost,
+        o.wrist_singularity_cost,
+    )
+    return {
+        "limit": lambda: o.limit_cost,
+        "barrier": o.LimitBarrier,
+        "manipulability": lambda: o.manipulability_cost,
+        "wrist-manipulability": lambda: o.wrist_manipulability_cost,
+        "singularity": lambda: o.weighted_sum(*((1.0, f) for f in singularity)),
+        "shoulder-singularity": lambda: singularity[0],
+        "elbow-singularity": lambda: singularity[1],
+        "wrist-singularity": lambda: singularity[2],
+        "elbow-up": o.ElbowPreference,
+    }[name]()
 
 
-def demo(robot_name: str = "paper", n: int = 100_000, seed: int = 0, paths: int = 64) -> int:
-    """Round trip `q -> fk -> ik -> q` for `n` random configurations, in float64 and float32,
-    then the paper's tracking experiments on `paths` perturbed paths each."""
-    import jax
+def _progress(args, **bar) -> dict | bool:
+    """tqdm options, or False: a bar on stderr with --progress, or, by default, when stderr
+    is a terminal and the job runs longer than a second."""
+    wanted = sys.stderr.isatty() if args.progress is None else args.progress
+    if not wanted:
+        return False
+    return {"file": sys.stderr, "delay": 0.0 if args.progress else 1.0, **bar}
+
+
+def _status_summary(ok, status) -> str:
+    import numpy as np
+
+    from .status import Status
+
+    failed = ~np.asarray(ok)
+    counts = [
+        f"{flag.name} {int(np.sum((status[failed] & int(flag)) != 0))}"
+        for flag in Status
+        if flag and np.any(status[failed] & int(flag))
+    ]
+    return f"{int(failed.sum())} not ok" + (f" ({', '.join(counts)})" if counts else "")
+
+
+def run_solve(args) -> int:
+    """`cobot-ik solve`: read, check, solve in chunks, write."""
+    from . import _io
+
+    out = _io.check_output(args.out, (".npy", ".csv"))
+    robot = _io.load_robot(args.robot)
+    T = _io.read_poses(args.poses)
 
     jax.config.update("jax_enable_x64", True)
     import numpy as np
 
-    import cobot_ik as ck
+    from . import analytic, swivel
+    from .batching import solve_in_chunks
 
-    robot = _robot(robot_name)
-    rng = np.random.default_rng(seed)
-    q = rng.uniform(np.asarray(robot.q_min), np.asarray(robot.q_max), (n, 7))
-    print(f"cobot-ik demo: analytic IK of {n:,} random reachable poses of the {robot.name} arm")
-    print(f"jax {jax.__version__} on {jax.devices()[0].platform}, {jax.device_count()} device(s)")
-    print()
-    header = f"{'dtype':8} {'|Δq| median':>12} {'99.9%':>9} {'max':>9} {'FK err max':>11}"
-    header += f" {'ik poses/s':>12} {'ik_all poses/s':>15}"
-    print(header)
-    for dtype in (np.float64, np.float32):
-        qd = q.astype(dtype)
-        T = ck.fk(robot, qd)
-        swivel, branch = ck.swivel_of(robot, qd), ck.branch_of(robot, qd)
-        sol = ck.ik(robot, T, swivel, branch)
-        dq = np.asarray(sol.q, np.float64) - q.astype(dtype)
-        err = np.abs((dq + np.pi) % (2 * np.pi) - np.pi).max(axis=1)
-        sols = ck.ik_all(robot, T, swivel)
-        fk_err = np.abs(np.asarray(ck.fk(robot, sols.q)) - np.asarray(T)[:, None]).max()
-        ik = jax.jit(lambda T, s: ck.ik(robot, T, s))
-        ik_all = jax.jit(lambda T, s: ck.ik_all(robot, T, s))
-        rate = n / _median_seconds(ik, T, swivel)
-        rate_all = n / _median_seconds(ik_all, T, swivel)
-        print(
-            f"{np.dtype(dtype).name:8} {np.median(err):12.1e} {np.quantile(err, 0.999):9.1e}"
-            f" {err.max():9.1e} {fk_err:11.1e} {rate:12,.0f} {rate_all:15,.0f}"
-        )
-        if not np.all(sol.ok):
-            print(f"  {np.sum(~np.asarray(sol.ok))} poses not ok", file=sys.stderr)
-            return 1
-    print()
-    print("|Δq|: round trip ik(fk(q), swivel_of(q), branch_of(q)) against q, rad, modulo 2π;")
-    print("  its tail comes from poses near singularities, where q is ill-determined by the pose.")
-    print("FK err: largest entry of fk(ik_all(T)) - T over all 8 branches (m, or unitless).")
-    print()
-    return paper_experiments(batch=paths)
+    n = len(T)
+    if args.swivel is not None:
+        theta, branch = args.swivel, args.branch
+
+        def fn(T):
+            return analytic.ik(robot, T, theta, branch)
+
+        chunk, what = args.chunk or IK_CHUNK, f"ik at swivel {theta:g} rad, branch {branch}"
+    else:
+        objective = _objective(args.objective)
+
+        def fn(T):
+            return swivel.solve(robot, T, objective)
+
+        chunk, what = args.chunk or SOLVE_CHUNK, f"solve by the {args.objective} objective"
+    bar = _progress(args, desc="cobot-ik solve", unit="pose")
+    sol = solve_in_chunks(fn, T, chunk=chunk, progress=bar)
+    if args.swivel is not None:
+        swivels, branches = np.full(n, theta), np.full(n, branch, np.int32)
+    else:
+        swivels, branches = np.pi - np.mod(np.pi - sol.swivel, 2 * np.pi), sol.branch  # (-π, π]
+    written = _io.write_solutions(out, sol.q, sol.ok, sol.status, swivels, branches)
+    print(
+        f"cobot-ik solve: {n} poses of the {robot.name} arm, {what}: {int(np.sum(sol.ok))} ok,"
+        f" {_status_summary(sol.ok, sol.status)}; wrote {', '.join(map(str, written))}"
+    )
+    return 0
 
 
-def paper_experiments(batch: int = 64) -> int:
-    """The paper's three tracking experiments, each on `batch` perturbed paths, float64."""
-    import jax
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class _Later:
+    """`path` from time `t0` on: `pose(t) = path.pose(t0 + t)` (a pytree: `t0` is traced, so
+    every segment of `_track_in_segments` runs the same compiled program)."""
+
+    path: object
+    t0: jax.Array
+    duration: jax.Array
+
+    def pose(self, t):
+        return self.path.pose(self.t0 + t)
+
+
+def _track_in_segments(robot, path, q0, steps: int, segment: int, progress, **options):
+    """`ck.track(robot, path, q0, steps=steps, **options)` as NumPy arrays, run in segments
+    of `segment` steps (bounded memory, a progress bar): each segment runs `segment + 1` steps
+    from the state its predecessor reached, keeps the first `segment`, and hands the last on.
+    Equal to one run up to rounding: the times are t0 + k dt instead of (k0 + k) dt, and a
+    segment's first wrist solution is chosen next to the configuration it starts from rather
+    than the one before (the same choice but exactly at the wrist singularity)."""
     import numpy as np
 
-    import cobot_ik as ck
-    from cobot_ik import paper
+    from .batching import _progress_bar
+    from .tracking import TrackResult, track
 
-    print(
-        f"The paper's experiments (section 3) by the decoupled DLS method, float64, dt = 1 ms,"
-        f" each on {batch} paths: the nominal one and perturbations of up to 1 cm and 0.05 rad."
-    )
-    print(
-        f"{'experiment':18} {'variant':20} {'pos err: nominal':>16} {'batch':>9} {'paper':>8}"
-        f" {'rot err':>9} {'joint step':>10} {'time s':>7}"
-    )
-    runs = [
-        (paper.rectilinear, "euler", None),
-        (paper.rectilinear, "rk4", None),
-        (paper.curvilinear, "euler", None),
-        (paper.curvilinear, "rk4", None),
-        (paper.through_shoulder, "euler", None),
-        (paper.through_shoulder, "euler", ck.ManipulabilityIncrease(20.0)),
-    ]
-    failed = False
-    for make, integrator, null_space in runs:
-        exp = make().perturbed(batch)
-        start = time.perf_counter()
-        res = exp.run(integrator=integrator, null_space=null_space)
-        jax.block_until_ready(res.q)
-        elapsed = time.perf_counter() - start
-        nominal, worst = float(res.position_error[0].max()), float(res.position_error.max())
-        rot = float(res.rotation_error.max())
-        step = float(np.abs(np.diff(np.asarray(res.q), axis=-2)).max())
-        variant = integrator + (" + null space w" if null_space is not None else "")
+    dt = options["dt"]
+    parts = []
+    bar = _progress_bar(progress, steps)
+    try:
+        for start in range(0, steps, segment):
+            count = min(segment, steps - start)
+            t0 = np.float64(start * dt)
+            if steps <= segment:
+                res = track(robot, path, q0, steps=steps, **options)
+            else:
+                later = _Later(path, t0, path.duration - t0)
+                res = track(robot, later, q0, steps=segment + 1, **options)
+            host = {f: np.asarray(getattr(res, f)) for f in TrackResult._fields}
+            parts.append({f: x[:count] for f, x in host.items() if f != "t"})
+            if start + count < steps:
+                q0 = host["q"][count]
+            if bar is not None:
+                bar.update(count)
+    finally:
+        if bar is not None:
+            bar.close()
+    fields = {f: np.concatenate([p[f] for p in parts]) for f in parts[0]}
+    return {"t": np.arange(steps, dtype=np.float64) * dt, **fields}
+
+
+def run_track(args) -> int:
+    """`cobot-ik track`: read and check the path, track it from the IK of its first pose."""
+    from . import _io
+
+    out = _io.check_output(args.out, (".csv", ".npz"))
+    robot = _io.load_robot(args.robot)
+    t, T = _io.read_path(args.path)
+
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np
+
+    from .analytic import ik
+    from .status import describe
+    from .tracking import JointLimitAvoidance, ManipulabilityIncrease
+    from .trajectory import SampledPath
+
+    path = SampledPath.from_poses(t - t[0], T)
+    start = ik(robot, T[0], args.swivel, args.branch)
+    if not bool(start.ok):
+        flags = ", ".join(describe(int(start.status)))
         print(
-            f"{exp.name:18} {variant:20} {nominal:16.2e} {worst:9.2e}"
-            f" {paper.PAPER_POSITION_ERROR:8.1e} {rot:9.1e} {step:10.1e} {elapsed:7.1f}"
+            f"cobot-ik track: warning: the IK of the first pose at swivel {args.swivel:g} rad,"
+            f" branch {args.branch} is not ok ({flags}); tracking from it anyway",
+            file=sys.stderr,
         )
-        bound = paper.PAPER_POSITION_ERROR if exp.name != "through_shoulder" else 1e-5
-        failed |= nominal > bound
-    print("Times include compilation (one per path type, integrator and null-space term).")
-    print("Perturbed through_shoulder paths pass near the z0 axis instead of through it, and some")
-    print("come close to sin q2 = 0, where eq. 19 damps and the error grows; the null-space term")
-    print("raising w (ManipulabilityIncrease) steers them clear.")
-    return 1 if failed else 0
+    null_space = {
+        None: None,
+        "joint-limits": JointLimitAvoidance,
+        "manipulability": ManipulabilityIncrease,
+    }[args.null_space]
+    steps = round(float(t[-1] - t[0]) / args.dt) + 1
+    fields = _track_in_segments(
+        robot,
+        path,
+        np.asarray(start.q),
+        steps,
+        args.chunk or TRACK_CHUNK,
+        _progress(args, desc="cobot-ik track", unit="step"),
+        dt=args.dt,
+        gain=args.gain,
+        integrator=args.integrator,
+        null_space=None if null_space is None else null_space(args.null_gain),
+    )
+    fields["t"] = fields["t"] + t[0]
+    _io.write_track(out, fields)
+    print(
+        f"cobot-ik track: {len(t)} samples over {t[-1] - t[0]:g} s, {steps} steps of {args.dt:g}"
+        f" s, the {robot.name} arm: position error max {fields['position_error'].max():.2e} m,"
+        f" rotation error max {fields['rotation_error'].max():.2e} rad; wrote {out}"
+    )
+    return 0
+
+
+# --- the parser ---------------------------------------------------------------------------------
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line on stderr (exit status 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
+def _finite(kind: str):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+        if not math.isfinite(value) or (kind == "positive" and value <= 0):
+            raise argparse.ArgumentTypeError(
+                f"{text!r} is not a {'positive' if kind == 'positive' else 'finite'} number"
+            )
+        return value
+
+    parse.__name__ = f"{kind} number"
+    return parse
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text.replace("_", ""))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a positive integer")
+    return value
+
+
+def _common(p: argparse.ArgumentParser, chunk_help: str) -> None:
+    p.add_argument("-o", "--out", required=True, metavar="OUT", help="output file")
+    p.add_argument("--robot", default="paper", metavar="NAME|FILE", help=ROBOT_HELP)
+    p.add_argument("--chunk", type=_positive_int, default=None, metavar="N", help=chunk_help)
+    p.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="a progress bar on stderr (default: when stderr is a terminal and the job runs"
+        " longer than a second)",
+    )
+
+
+def _branch_type(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an integer in 0..7") from None
+    if not 0 <= value <= 7:
+        raise argparse.ArgumentTypeError(f"{value} is not an integer in 0..7")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="cobot-ik", description="Inverse kinematics of 7-DOF SRS arms in JAX.")
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    raw = argparse.RawDescriptionHelpFormatter
+
+    objectives = "\n".join(f"  {k:21} {v}" for k, v in OBJECTIVES.items())
+    p = commands.add_parser(
+        "solve",
+        help="inverse kinematics of a file of poses",
+        description="Joint angles for every pose of POSES: the analytic IK at one swivel angle\n"
+        "and branch (--swivel), or else the best configuration inside the joint limits over\n"
+        "all swivel angles and the 8 branches by an objective (cobot_ik.solve).",
+        epilog=SOLVE_EPILOG.format(objectives=objectives),
+        formatter_class=raw,
+    )
+    p.add_argument("poses", metavar="POSES", help="poses, .npy or .csv (see below)")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument(
+        "--swivel",
+        type=_finite("finite"),
+        metavar="θ",
+        help="the analytic IK at this swivel angle (rad) for every pose",
+    )
+    mode.add_argument(
+        "--objective",
+        choices=list(OBJECTIVES),
+        default=None,  # not "limit": argparse would miss `--swivel θ --objective limit`
+        metavar="NAME",
+        help="minimise this objective over swivel angles and branches: "
+        + ", ".join(OBJECTIVES)
+        + " (default limit; see below)",
+    )
+    p.add_argument(
+        "--branch",
+        type=_branch_type,
+        default=None,
+        metavar="B",
+        help="with --swivel: the branch, 0..7 (default 0), 4 [t2 < 0] + 2 [t4 < 0] + [t6 < 0]",
+    )
+    _common(p, f"poses per call (default {IK_CHUNK:,} with --swivel, {SOLVE_CHUNK:,} without)")
+    p.set_defaults(run=_solve_command, parser=p)
+
+    p = commands.add_parser(
+        "track",
+        help="follow a sampled path with the Jacobian method",
+        description="Track the sampled path PATH with the paper's decoupled DLS method\n"
+        "(cobot_ik.track) and write the joint trajectory and its errors.",
+        epilog=TRACK_EPILOG,
+        formatter_class=raw,
+    )
+    p.add_argument("path", metavar="PATH", help="the path, .csv or .npz (see below)")
+    p.add_argument(
+        "--swivel",
+        type=_finite("finite"),
+        default=0.0,
+        metavar="θ0",
+        help="swivel angle (rad) of the start configuration (default 0)",
+    )
+    p.add_argument(
+        "--branch",
+        type=_branch_type,
+        default=0,
+        metavar="B",
+        help="branch of the start configuration, 0..7 (default 0)",
+    )
+    p.add_argument("--dt", type=_finite("positive"), default=1e-3, help="time step, s (1e-3)")
+    p.add_argument(
+        "--gain",
+        type=_finite("positive"),
+        default=400.0,
+        metavar="K",
+        help="K of eq. 18, 1/s (400)",
+    )
+    p.add_argument("--integrator", choices=("euler", "rk4"), default="euler")
+    p.add_argument(
+        "--null-space",
+        choices=NULL_SPACE,
+        default=None,
+        help="a null-space term: joint-limit avoidance or manipulability increase (none)",
+    )
+    p.add_argument("--null-gain", type=_finite("positive"), default=1.0, help="its gain (1.0)")
+    _common(p, f"time steps per compiled segment (default {TRACK_CHUNK:,})")
+    p.set_defaults(run=run_track, parser=p)
+
+    p = commands.add_parser(
+        "demo", help="the paper's experiments, batched: errors, throughput, figures"
+    )
+    p.add_argument("--robot", choices=ROBOT_NAMES, default="paper")
+    p.add_argument("--n", type=int, default=100_000, help="number of poses")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--paths", type=int, default=64, help="perturbed paths per experiment")
+    p.add_argument(
+        "--out",
+        default="figures",
+        metavar="DIR",
+        help="folder for the figures (PNG) and the animation (GIF); default ./figures",
+    )
+    p.set_defaults(run=_demo_command, parser=p)
+    return parser
+
+
+def _solve_command(args) -> int:
+    if args.branch is not None and args.swivel is None:
+        args.parser.error("--branch needs --swivel (the search tries all 8 branches)")
+    args.branch = 0 if args.branch is None else args.branch
+    args.objective = "limit" if args.objective is None else args.objective
+    return run_solve(args)
+
+
+def _demo_command(args) -> int:
+    if args.n < 1 or args.paths < 1:
+        args.parser.error("--n and --paths must be positive")
+    from ._demo import demo
+
+    return demo(args.robot, args.n, args.seed, args.paths, out=args.out)
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="cobot-ik", description="Inverse kinematics of 7-DOF SRS arms in JAX."
-    )
-    commands = parser.add_subparsers(dest="command", required=True)
-    p_demo = commands.add_parser("demo", help="solve random reachable poses, print errors")
-    p_demo.add_argument("--robot", choices=ROBOT_NAMES, default="paper")
-    p_demo.add_argument("--n", type=int, default=100_000, help="number of poses")
-    p_demo.add_argument("--seed", type=int, default=0)
-    p_demo.add_argument("--paths", type=int, default=64, help="perturbed paths per experiment")
-    args = parser.parse_args(argv)
-    if args.command == "demo":
-        if args.n < 1 or args.paths < 1:
-            parser.error("--n and --paths must be positive")
-        return demo(args.robot, args.n, args.seed, args.paths)
-    return 2  # pragma: no cover (argparse rejects unknown commands)
+    """The `cobot-ik` command. Returns the exit status: 0, 1 for bad input (one line on
+    stderr, `cobot-ik: error: ...`), 2 for a usage error, 130 when interrupted."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except (ValueError, OSError) as err:  # _io.InputError, and the library's own checks
+        message = " ".join(str(err).split()) or type(err).__name__
+        print(f"cobot-ik: error: {message}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("cobot-ik: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

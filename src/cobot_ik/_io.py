@@ -1,0 +1,472 @@
+"""Files of the `cobot-ik` command: poses and paths in, joint solutions out, robot files.
+
+Everything here is NumPy and the standard library: input is read and checked completely
+before any JAX computation starts, and every problem raises `InputError` with one sentence
+that names the file (and the line or index) at fault.
+
+Input formats (see `cobot-ik solve --help`):
+    .npy  poses `(N, 4, 4)`, rigid transforms (metres).
+    .npz  (paths) arrays `t (n,)` s and `T (n, 4, 4)`.
+    .csv  a header line, then one row per pose: `x, y, z` (m) and either the ZYZ Euler angles
+          `phi, theta, psi` (rad, R = Rz(phi) Ry(theta) Rz(psi)) or a quaternion
+          `qw, qx, qy, qz` (normalised; zero is rejected); paths add a time column `t` (s).
+          Column names are case-insensitive, in any order; other columns are ignored.
+
+Outputs are written atomically: to a temporary file in the target's directory, then renamed
+over the target (`os.replace`), so a failure never leaves a half-written file.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import os
+import tempfile
+import tomllib
+import warnings
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from ._checks import orthonormal_tol
+from .robot import IIWA7, IIWA14, PAPER_ARM, Robot
+
+POSITION_COLUMNS = ("x", "y", "z")
+EULER_COLUMNS = ("phi", "theta", "psi")
+QUATERNION_COLUMNS = ("qw", "qx", "qy", "qz")
+TIME_COLUMN = "t"
+ROBOTS = {"paper": PAPER_ARM, "iiwa7": IIWA7, "iiwa14": IIWA14}
+ROBOT_KEYS = ("name", "d1", "d3", "d5", "d7", "q_min", "q_max", "sign", "offset", "base", "tool")
+_FIELD_SHAPES = {"d1": (), "d3": (), "d5": (), "d7": (), "base": (4, 4), "tool": (4, 4)}
+_ZERO_QUATERNION = 1e-9
+
+
+class InputError(ValueError):
+    """Bad input from a file or an option; the command prints it as one line and exits 1."""
+
+
+# --- checks -------------------------------------------------------------------------------------
+
+
+def check_poses(T: np.ndarray, where: str, rows: np.ndarray | None = None) -> np.ndarray:
+    """`T` as float64 `(N, 4, 4)`, checked: finite rigid transforms (the tolerance of the
+    solvers, 1e-6 on |RᵀR - I| and on the last row, det R > 0). `rows`, if given, are the file
+    lines of the poses, for the messages; otherwise poses are named by index `T[i]`."""
+
+    def name(i: int) -> str:
+        return f"line {rows[i]}" if rows is not None else f"T[{i}]"
+
+    if T.ndim != 3 or T.shape[1:] != (4, 4):
+        raise InputError(f"{where}: poses must have shape (N, 4, 4), got {T.shape}.")
+    finite = np.isfinite(T).all(axis=(1, 2))
+    if not finite.all():
+        raise InputError(f"{where}: {name(int(np.argmin(finite)))} holds NaN or inf.")
+    if not len(T):
+        return T
+    tol = orthonormal_tol(np.float64)
+    R = T[:, :3, :3]
+    gram = np.abs(np.einsum("nki,nkj->nij", R, R) - np.eye(3)).max(axis=(1, 2))
+    row = np.abs(T[:, 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=1)
+    det = np.linalg.det(R)
+    limit = f" > {tol:.0e}"
+    for bad, what in (
+        (gram > tol, lambda i: f"not orthonormal, |RᵀR - I| = {gram[i]:.1e}{limit}"),
+        (det <= 0, lambda i: "a reflection, det R < 0"),
+        (row > tol, lambda i: f"not (0, 0, 0, 1) in its last row, off by {row[i]:.1e}{limit}"),
+    ):
+        if bad.any():
+            i = int(np.argmax(bad))
+            raise InputError(f"{where}: {name(i)} is not a rigid transform: {what(i)}.")
+    return T
+
+
+def check_output(path: str, formats: tuple[str, ...]) -> Path:
+    """The output path, checked before any work: a known extension, an existing directory."""
+    out = Path(path)
+    if out.suffix.lower() not in formats:
+        raise InputError(
+            f"output {path}: unknown extension {out.suffix or '(none)'!r}; use"
+            f" {' or '.join(formats)}."
+        )
+    if out.is_dir():
+        raise InputError(f"output {path} is a directory.")
+    if not out.parent.is_dir():
+        raise InputError(f"output {path}: directory {out.parent} does not exist.")
+    return out
+
+
+def _existing(path: str, formats: tuple[str, ...], what: str) -> tuple[Path, str]:
+    p = Path(path)
+    ext = p.suffix.lower()
+    if ext not in formats:
+        raise InputError(
+            f"{what} {path}: unknown extension {p.suffix or '(none)'!r}; use"
+            f" {' or '.join(formats)}."
+        )
+    if not p.is_file():
+        raise InputError(f"{what} {path}: no such file.")
+    return p, ext
+
+
+# --- CSV ----------------------------------------------------------------------------------------
+
+
+def _csv_table(path: Path, required: tuple[str, ...]) -> tuple[dict[str, np.ndarray], np.ndarray]:
+    """Columns `{name: (n,) float64}` of a CSV file (the named ones found in its header) and
+    the file line of each row."""
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as err:
+        raise InputError(f"{path}: not a text file ({err.reason}).") from None
+    lines = [(no, line) for no, line in enumerate(text.splitlines(), 1) if line.strip()]
+    if not lines:
+        raise InputError(f"{path}: empty file; a header line is needed ({', '.join(required)}).")
+    header = lines[0][1]
+    names = [h.strip().strip("\"'").strip().lower() for h in header.lstrip("#").split(",")]
+    known = (TIME_COLUMN, *POSITION_COLUMNS, *EULER_COLUMNS, *QUATERNION_COLUMNS)
+    for h in known:
+        if names.count(h) > 1:
+            raise InputError(f"{path}: column {h!r} appears twice in the header.")
+    wanted = _orientation_columns(path, names, required)
+    usecols = [names.index(c) for c in wanted]
+    rows = np.array([no for no, _ in lines[1:]], dtype=np.int64)
+    body = [line for _, line in lines[1:]]
+    if not body:
+        data = np.empty((0, len(wanted)))
+    else:
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                data = np.loadtxt(
+                    body, delimiter=",", usecols=usecols, ndmin=2, comments=None, dtype=np.float64
+                )
+        except ValueError:
+            _explain_csv_error(path, body, rows, names, usecols)
+            raise InputError(f"{path}: cannot read the rows as numbers.") from None
+    counts = {len(line.split(",")) for line in body}
+    if counts - {len(names)}:
+        _explain_csv_error(path, body, rows, names, usecols)
+    finite = np.isfinite(data)
+    if not finite.all():
+        r, c = np.argwhere(~finite)[0]
+        raise InputError(
+            f"{path}: line {rows[r]}, column {wanted[c]!r}: {data[r, c]} is not a finite number."
+        )
+    return {c: data[:, k] for k, c in enumerate(wanted)}, rows
+
+
+def _explain_csv_error(path: Path, body, rows, names, usecols) -> None:
+    """Raise the `InputError` that names the first bad line of a CSV body."""
+    for no, line in zip(rows, body, strict=True):
+        cells = line.split(",")
+        if len(cells) != len(names):
+            raise InputError(
+                f"{path}: line {no} has {len(cells)} fields, the header has {len(names)}."
+            )
+        for k in usecols:
+            try:
+                float(cells[k])
+            except ValueError:
+                raise InputError(
+                    f"{path}: line {no}, column {names[k]!r}: {cells[k].strip()!r} is not a number."
+                ) from None
+
+
+def _orientation_columns(path: Path, names: list[str], required: tuple[str, ...]) -> tuple:
+    """The columns to read: `required` and one complete orientation set."""
+    spec = (
+        f"the header must name {', '.join(required)} and either {', '.join(EULER_COLUMNS)}"
+        f" (ZYZ Euler angles, rad) or {', '.join(QUATERNION_COLUMNS)} (a quaternion)"
+    )
+    missing = [c for c in required if c not in names]
+    if missing:
+        raise InputError(f"{path}: missing column(s) {', '.join(missing)}; {spec}.")
+    euler = [c for c in EULER_COLUMNS if c in names]
+    quat = [c for c in QUATERNION_COLUMNS if c in names]
+    if euler and quat:
+        raise InputError(f"{path}: both Euler-angle and quaternion columns; {spec}, not both.")
+    if not euler and not quat:
+        raise InputError(f"{path}: no orientation columns; {spec}.")
+    for found, full in ((euler, EULER_COLUMNS), (quat, QUATERNION_COLUMNS)):
+        if found and len(found) < len(full):
+            absent = [c for c in full if c not in found]
+            raise InputError(f"{path}: missing column(s) {', '.join(absent)}; {spec}.")
+    return required + (EULER_COLUMNS if euler else QUATERNION_COLUMNS)
+
+
+def euler_zyz_matrix(phi, theta, psi) -> np.ndarray:
+    """`Rz(phi) Ry(theta) Rz(psi)`, `(n, 3, 3)`, for angles `(n,)` rad (as `ck.euler_zyz`)."""
+    c1, s1, c2, s2, c3, s3 = (f(a) for a in (phi, theta, psi) for f in (np.cos, np.sin))
+    rows = (
+        (c1 * c2 * c3 - s1 * s3, -c1 * c2 * s3 - s1 * c3, c1 * s2),
+        (s1 * c2 * c3 + c1 * s3, -s1 * c2 * s3 + c1 * c3, s1 * s2),
+        (-s2 * c3, s2 * s3, c2),
+    )
+    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
+
+
+def quaternion_matrix(w, x, y, z) -> np.ndarray:
+    """Rotation `(n, 3, 3)` of quaternions `w + x i + y j + z k` `(n,)`, already normalised."""
+    rows = (
+        (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+    )
+    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
+
+
+def _poses_of_columns(path: Path, cols: dict[str, np.ndarray], rows: np.ndarray) -> np.ndarray:
+    n = len(rows)
+    T = np.zeros((n, 4, 4))
+    T[:, 3, 3] = 1.0
+    T[:, :3, 3] = np.stack([cols[c] for c in POSITION_COLUMNS], axis=-1)
+    if EULER_COLUMNS[0] in cols:
+        T[:, :3, :3] = euler_zyz_matrix(*(cols[c] for c in EULER_COLUMNS))
+    else:
+        quat = np.stack([cols[c] for c in QUATERNION_COLUMNS], axis=-1)
+        norm = np.linalg.norm(quat, axis=-1)
+        zero = norm <= _ZERO_QUATERNION
+        if zero.any():
+            raise InputError(
+                f"{path}: line {rows[int(np.argmax(zero))]}: the quaternion (qw, qx, qy, qz)"
+                " is zero; it cannot be normalised into a rotation."
+            )
+        T[:, :3, :3] = quaternion_matrix(*np.moveaxis(quat / norm[:, None], -1, 0))
+    return T
+
+
+# --- NumPy files --------------------------------------------------------------------------------
+
+
+def _load(path: Path):
+    with open(path, "rb") as f:
+        magic = f.read(6)
+    if not (magic == b"\x93NUMPY" or magic[:4] == b"PK\x03\x04"):
+        raise InputError(f"{path}: not a NumPy .npy or .npz file (no NumPy header).")
+    try:
+        return np.load(path, allow_pickle=False)
+    except Exception as err:  # np.load raises ValueError, OSError, EOFError, BadZipFile, ...
+        reason = " ".join(str(err).split()) or type(err).__name__
+        raise InputError(f"{path}: cannot read it as {path.suffix.lower()}: {reason}") from None
+
+
+def _float_array(a, where: str) -> np.ndarray:
+    if not isinstance(a, np.ndarray) or a.dtype.kind not in "iuf":
+        kind = a.dtype if isinstance(a, np.ndarray) else type(a).__name__
+        raise InputError(f"{where} must hold real numbers, got {kind}.")
+    return a.astype(np.float64)
+
+
+# --- public readers -----------------------------------------------------------------------------
+
+
+def read_poses(path: str) -> np.ndarray:
+    """Poses `(N, 4, 4)` float64 (m) from a .npy or .csv file, checked."""
+    p, ext = _existing(path, (".npy", ".csv"), "poses")
+    if ext == ".npy":
+        a = _load(p)
+        return check_poses(_float_array(a, str(p)), str(p))
+    cols, rows = _csv_table(p, POSITION_COLUMNS)
+    return check_poses(_poses_of_columns(p, cols, rows), str(p), rows)
+
+
+def read_path(path: str) -> tuple[np.ndarray, np.ndarray]:
+    """A sampled path: times `(n,)` s, strictly increasing, and poses `(n, 4, 4)`, n >= 2,
+    from a .csv file (columns t, x, y, z and an orientation) or an .npz file (arrays t, T)."""
+    p, ext = _existing(path, (".csv", ".npz"), "path")
+    rows = None
+    if ext == ".npz":
+        archive = _load(p)
+        if not hasattr(archive, "files"):
+            raise InputError(f"{p}: not an .npz archive (it holds a single array).")
+        with archive:
+            missing = [k for k in ("t", "T") if k not in archive.files]
+            if missing:
+                raise InputError(
+                    f"{p}: missing array(s) {', '.join(missing)}; an .npz path holds t (n,) s"
+                    f" and T (n, 4, 4); found {', '.join(archive.files) or 'nothing'}."
+                )
+            t = _float_array(archive["t"], f"{p}: t")
+            T = _float_array(archive["T"], f"{p}: T")
+        if t.ndim != 1:
+            raise InputError(f"{p}: t must have shape (n,), got {t.shape}.")
+        if T.shape[:1] != t.shape:
+            raise InputError(f"{p}: T must have shape ({len(t)}, 4, 4) like t, got {T.shape}.")
+        if not np.isfinite(t).all():
+            raise InputError(f"{p}: t[{int(np.argmin(np.isfinite(t)))}] is not finite.")
+    else:
+        cols, rows = _csv_table(p, (TIME_COLUMN, *POSITION_COLUMNS))
+        t = cols[TIME_COLUMN]
+        T = _poses_of_columns(p, cols, rows)
+    T = check_poses(T, str(p), rows)
+    if len(t) < 2:
+        raise InputError(f"{p}: a path needs at least 2 samples, got {len(t)}.")
+    step = np.diff(t)
+    if not (step > 0).all():
+        i = int(np.argmax(step <= 0)) + 1
+        where = f"line {rows[i]}" if rows is not None else f"t[{i}]"
+        raise InputError(f"{p}: times must increase strictly; {where} is {t[i]} after {t[i - 1]}.")
+    return t, T
+
+
+def load_robot(spec: str) -> Robot:
+    """A preset (`paper`, `iiwa7`, `iiwa14`) or a robot read from a .toml or .json file of
+    the `Robot` fields: d1, d3, d5, d7 (m, required), q_min, q_max, sign, offset (7 numbers
+    each, rad), base, tool (4 x 4), name."""
+    if spec.lower() in ROBOTS:
+        return ROBOTS[spec.lower()]
+    p = Path(spec)
+    if p.suffix.lower() not in (".toml", ".json"):
+        if p.is_file():
+            raise InputError(
+                f"robot file {spec}: unknown extension {p.suffix!r}; use .toml, .json."
+            )
+        raise InputError(
+            f"unknown robot {spec!r}: give one of {', '.join(ROBOTS)} or a .toml or .json file."
+        )
+    if not p.is_file():
+        raise InputError(f"robot file {spec}: no such file.")
+    try:
+        text = p.read_text(encoding="utf-8")
+        data = tomllib.loads(text) if p.suffix.lower() == ".toml" else json.loads(text)
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError, json.JSONDecodeError) as err:
+        raise InputError(f"robot file {spec}: {' '.join(str(err).split())}") from None
+    if not isinstance(data, dict):
+        kind = type(data).__name__
+        raise InputError(f"robot file {spec}: must hold a table of fields, got a {kind}.")
+    unknown = sorted(set(data) - set(ROBOT_KEYS))
+    if unknown:
+        raise InputError(
+            f"robot file {spec}: unknown key(s) {', '.join(unknown)}; allowed:"
+            f" {', '.join(ROBOT_KEYS)}."
+        )
+    missing = [k for k in ("d1", "d3", "d5", "d7") if k not in data]
+    if missing:
+        raise InputError(f"robot file {spec}: missing link length(s) {', '.join(missing)} (m).")
+    fields = {}
+    for key, value in data.items():
+        if key == "name":
+            if not isinstance(value, str):
+                raise InputError(f"robot file {spec}: name must be a string.")
+            fields[key] = value
+            continue
+        shape = _FIELD_SHAPES.get(key, (7,))
+        fields[key] = _numbers(value, shape, f"robot file {spec}: {key}")
+    fields.setdefault("name", p.stem)
+    try:
+        return Robot(**fields)
+    except ValueError as err:
+        raise InputError(f"robot file {spec}: {' '.join(str(err).split())}") from None
+
+
+def _numbers(value, shape: tuple[int, ...], where: str):
+    """A number (shape ()) or nested lists of numbers of `shape`, as float64."""
+
+    def ok(x, shape) -> bool:
+        if not shape:
+            return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+        return isinstance(x, list) and len(x) == shape[0] and all(ok(y, shape[1:]) for y in x)
+
+    if not ok(value, shape):
+        want = "a finite number" if not shape else f"{' x '.join(map(str, shape))} finite numbers"
+        raise InputError(f"{where} must be {want}, got {value!r}.")
+    return float(value) if not shape else np.asarray(value, dtype=np.float64)
+
+
+# --- writing ------------------------------------------------------------------------------------
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def write_atomically(writers: dict[Path, Callable]) -> None:
+    """Write several files all or nothing (as far as the file system allows): each
+    `writer(file)` writes into a temporary file (binary) in its target's directory; only when
+    all succeeded are they renamed over their targets."""
+    temps: dict[Path, str] = {}
+    mode = 0o666 & ~_umask()
+    path = next(iter(writers))
+    try:
+        for path, write in writers.items():
+            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+            temps[path] = tmp
+            with os.fdopen(fd, "wb") as f:
+                write(f)
+                f.flush()
+                os.fsync(f.fileno())
+            os.chmod(tmp, mode)
+        for path, tmp in temps.items():
+            os.replace(tmp, path)
+    except OSError as err:
+        raise InputError(f"cannot write {path}: {err.strerror or err}.") from None
+    finally:
+        for tmp in temps.values():
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+
+
+def _csv_writer(columns: dict[str, np.ndarray], integer: set[str]):
+    """A writer of a CSV file with a header: floats in their shortest exact form (`repr`,
+    so that reading them back gives the same float64), the `integer` columns as integers."""
+    names = list(columns)
+    data = [
+        np.asarray(columns[c], np.int64 if c in integer else np.float64).tolist() for c in names
+    ]
+
+    def write(f) -> None:
+        f.write((",".join(names) + "\n").encode())
+        rows = zip(*data, strict=True)
+        while block := list(itertools.islice(rows, 65_536)):
+            f.write("".join(",".join(map(repr, row)) + "\n" for row in block).encode())
+
+    return write
+
+
+def status_path(out: Path) -> Path:
+    """`<name>.status.npy` beside `<name>.npy`."""
+    return out.with_name(out.stem + ".status.npy")
+
+
+STATUS_DTYPE = np.dtype(
+    [("ok", np.bool_), ("status", np.int32), ("swivel", np.float64), ("branch", np.int32)]
+)
+"""The per-pose record of `<name>.status.npy`."""
+
+
+def write_solutions(out: Path, q, ok, status, swivel, branch) -> list[Path]:
+    """Joint solutions `q (N, 7)` with `ok`, `status`, `swivel`, `branch` `(N,)` to a .npy
+    (+ `<name>.status.npy`) or .csv file; returns the paths written."""
+    n = len(q)
+    if out.suffix.lower() == ".npy":
+        record = np.empty(n, STATUS_DTYPE)
+        record["ok"], record["status"] = ok, status
+        record["swivel"], record["branch"] = swivel, branch
+        q = np.asarray(q, np.float64)
+        writers = {out: lambda f: np.save(f, q), status_path(out): lambda f: np.save(f, record)}
+    else:
+        columns = {f"q{i + 1}": q[:, i] for i in range(7)}
+        columns.update(ok=np.asarray(ok, np.int64), status=status, swivel=swivel, branch=branch)
+        writers = {out: _csv_writer(columns, {"ok", "status", "branch"})}
+    write_atomically(writers)
+    return list(writers)
+
+
+TRACK_CSV_COLUMNS = ("position_error", "rotation_error", "wrist_error", "manipulability")
+
+
+def write_track(out: Path, fields: dict[str, np.ndarray]) -> None:
+    """A tracked trajectory (the `TrackResult` fields, `t (n,)`, `q (n, 7)`, ...) to an .npz
+    (every field) or a .csv file (t, q1..q7 and `TRACK_CSV_COLUMNS`)."""
+    if out.suffix.lower() == ".npz":
+        arrays = {k: np.asarray(v) for k, v in fields.items()}
+        write_atomically({out: lambda f: np.savez(f, **arrays)})
+        return
+    columns = {"t": fields["t"]}
+    columns.update({f"q{i + 1}": fields["q"][:, i] for i in range(7)})
+    columns.update({c: fields[c] for c in TRACK_CSV_COLUMNS})
+    write_atomically({out: _csv_writer(columns, set())})

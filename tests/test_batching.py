@@ -1,0 +1,130 @@
+"""`solve_in_chunks`: equal to the plain call, one compilation, empty batches, bad arguments."""
+
+import functools
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import cobot_ik as ck
+from cobot_ik.batching import solve_in_chunks
+
+from helpers import random_q
+
+ROBOT = ck.IIWA14
+
+
+def _poses(n: int, seed: int = 0) -> np.ndarray:
+    return np.asarray(ck.fk(ROBOT, random_q(ROBOT, n, seed)))
+
+
+def _assert_same(a, b) -> None:
+    """Equal pytrees of arrays: same structure, shapes, dtypes and bits."""
+    assert jax.tree.structure(a) == jax.tree.structure(b)
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        assert isinstance(x, np.ndarray)
+        assert x.dtype == np.asarray(y).dtype
+        np.testing.assert_array_equal(x, np.asarray(y))
+
+
+def test_ik_equals_the_plain_call():
+    # 10 poses in chunks of 4: 4 + 4 + 2 (padded to 4); per-pose swivel angles and branches.
+    T = _poses(10)
+    rng = np.random.default_rng(1)
+    swivel, branch = rng.uniform(-np.pi, np.pi, 10), rng.integers(0, 8, 10).astype(np.int32)
+    chunked = solve_in_chunks(functools.partial(ck.ik, ROBOT), T, swivel, branch, chunk=4)
+    assert isinstance(chunked, ck.IKSolution)
+    assert chunked.q.shape == (10, 7) and chunked.q.dtype == np.float64
+    _assert_same(chunked, ck.ik(ROBOT, T, swivel, branch))
+
+
+def test_solve_equals_the_plain_call():
+    # 7 poses in chunks of 4: the chunks are T[0:4] and T[4:7] padded with T[6]. The plain
+    # calls on T[0:4] and T[3:7] have the chunks' shape, so all of it costs one compilation of
+    # `solve` (half a minute here); per-pose results do not depend on the batch size.
+    T = _poses(7, seed=2)
+    chunked = solve_in_chunks(lambda T: ck.solve(ROBOT, T), T, chunk=4)
+    assert isinstance(chunked, ck.Solution)
+    head, tail = ck.solve(ROBOT, T[:4]), ck.solve(ROBOT, T[3:])
+    _assert_same(jax.tree.map(lambda x: x[:4], chunked), head)
+    _assert_same(jax.tree.map(lambda x: x[4:], chunked), jax.tree.map(lambda x: x[1:], tail))
+    assert np.all(chunked.ok)
+
+
+def test_one_compilation_and_fixed_chunk_shapes():
+    traces = []
+
+    @jax.jit
+    def fn(T, swivel):
+        traces.append(T.shape)  # runs once per trace
+        return ck.ik(ROBOT, T, swivel)
+
+    T = _poses(11, seed=3)
+    out = solve_in_chunks(fn, T, np.linspace(-1, 1, 11), chunk=4)  # 4 + 4 + 3 (padded)
+    assert traces == [(4, 4, 4)]
+    assert out.q.shape == (11, 7) and np.all(np.isfinite(out.q))
+    assert fn._cache_size() == 1
+
+
+def test_padding_repeats_the_last_element_and_is_dropped():
+    seen = []
+
+    def fn(x):
+        seen.append(np.asarray(x).copy())
+        return {"double": 2 * x, "index": x[:, 0].astype(jnp.int32)}
+
+    x = np.arange(5.0)[:, None] * np.ones((1, 3))
+    out = solve_in_chunks(fn, x, chunk=2)
+    assert [s.shape for s in seen] == [(2, 3)] * 3
+    np.testing.assert_array_equal(seen[-1][:, 0], [4.0, 4.0])
+    np.testing.assert_array_equal(out["double"], 2 * x)
+    np.testing.assert_array_equal(out["index"], np.arange(5))
+    assert out["index"].dtype == np.int32
+    # A batch no longer than the chunk is one call on the whole batch, without padding.
+    seen.clear()
+    out = solve_in_chunks(fn, x[:3], chunk=4)
+    assert [s.shape for s in seen] == [(3, 3)]
+    np.testing.assert_array_equal(out["double"], 2 * x[:3])
+
+
+def test_empty_batch_gives_empty_outputs():
+    T = np.zeros((0, 4, 4))
+    sol = solve_in_chunks(lambda T: ck.ik(ROBOT, T, 0.3), T)
+    assert sol.q.shape == (0, 7) and sol.q.dtype == np.float64
+    assert sol.ok.shape == (0,) and sol.ok.dtype == np.bool_
+    assert sol.status.shape == (0,) and sol.status.dtype == np.int32
+    best = solve_in_chunks(lambda T: ck.solve(ROBOT, T), T)  # traced only, not compiled
+    assert isinstance(best, ck.Solution)
+    assert best.q.shape == (0, 7) and best.branch.shape == (0,) and best.swivel.shape == (0,)
+
+
+def test_progress_bar_on_stderr(capsys):
+    solve_in_chunks(lambda x: 2 * x, np.arange(10.0), chunk=3, progress=True)
+    err = capsys.readouterr().err
+    assert "10/10" in err
+    solve_in_chunks(lambda x: 2 * x, np.arange(10.0), chunk=3, progress={"desc": "poses"})
+    assert "poses" in capsys.readouterr().err
+    solve_in_chunks(lambda x: 2 * x, np.arange(10.0), chunk=3)
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize(
+    ("args", "kwargs", "match"),
+    [
+        ((), {}, "at least one batched argument"),
+        ((np.zeros((3, 4, 4)), np.zeros(4)), {}, "share their leading length"),
+        ((np.zeros((3, 4, 4)), 0.5), {}, "no leading batch axis"),
+        ((np.zeros((3, 4, 4)),), {"chunk": 0}, "chunk must be a positive integer"),
+        ((np.zeros((3, 4, 4)),), {"chunk": 2.5}, "chunk must be a positive integer"),
+    ],
+)
+def test_bad_arguments(args, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        solve_in_chunks(lambda *a: a[0], *args, **kwargs)
+
+
+@pytest.mark.parametrize("n", [0, 5])
+def test_outputs_without_the_batch_axis_are_rejected(n):
+    with pytest.raises(ValueError, match="leading batch axis"):
+        solve_in_chunks(lambda x: jnp.sum(x), np.ones((n, 3)), chunk=2)
