@@ -25,8 +25,10 @@ lint: $(VENV)/.installed-dev
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 
+# Two workers: most of the suite's time is XLA compilation, which runs on one core. Whole files
+# go to one worker (--dist loadfile), so module fixtures are computed once.
 test: lint
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2 --dist loadfile
 
 bench: $(VENV)/.installed
 	$(BIN)/python benchmarks/analytic_ik.py
