@@ -79,6 +79,35 @@ def _ends(robot, T, iv):
     return not_in, out, jnp.maximum(*gap).max(axis=(1, 2)), 2 * jnp.sum(checked, axis=(1, 2))
 
 
+def intervals(robot, T) -> ck.SwivelIntervals:
+    """`feasible_swivel` of the poses `T (n, 4, 4)` on all 8 branches: `(n, 8, 12)`."""
+    T8 = jnp.broadcast_to(T[:, None], (T.shape[0], 8, 4, 4))
+    return ck.feasible_swivel(robot, T8, jnp.arange(8))
+
+
+def sampled_mismatches(robot, T, samples, iv=None, chunk=2, block=5_000, progress=False):
+    """`(n,)` the samples of `samples` evenly spaced angles where `ik_all` and the intervals
+    `iv` (default `intervals(robot, T)`) disagree, per pose of `T (n, 4, 4)`, all 8 branches
+    (the samples within `STEP` of an interval end are skipped)."""
+    iv = intervals(robot, T) if iv is None else iv
+    block = min(block, samples)
+    assert samples % block == 0, "samples must be a multiple of block"
+    theta = -np.pi + 2 * np.pi * (np.arange(samples) + 0.5) / samples
+    theta_blocks = jnp.asarray(theta.reshape(-1, block))
+    n = T.shape[0]
+    start = time.perf_counter()
+    mismatches = np.zeros(n, np.int64)
+    for i in range(0, n, chunk):
+        part = slice(i, min(i + chunk, n))
+        ivs = jax.tree.map(lambda x, part=part: x[part], iv)
+        mismatches[part] = np.asarray(_sampled(robot, T[part], ivs, theta_blocks))
+        if progress and i and i % (100 * chunk) == 0:
+            left = (n - i) * (time.perf_counter() - start) / (i + chunk)
+            bad = mismatches[:i].sum()
+            print(f"  {i:,} poses, {bad} mismatches, ~{left:.0f} s left", flush=True)
+    return mismatches
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--poses", type=int, default=20_000)
@@ -92,23 +121,9 @@ def main() -> None:
     rng = np.random.default_rng(args.seed)
     q = rng.uniform(np.asarray(robot.q_min), np.asarray(robot.q_max), (args.poses, 7))
     T = ck.fk(robot, q)
-    T8 = jnp.broadcast_to(T[:, None], (args.poses, 8, 4, 4))
-    iv = ck.feasible_swivel(robot, T8, jnp.arange(8))  # (n, 8, 12)
-    assert args.samples % args.block == 0
-    theta = -np.pi + 2 * np.pi * (np.arange(args.samples) + 0.5) / args.samples
-    theta_blocks = jnp.asarray(theta.reshape(-1, args.block))
-
+    iv = intervals(robot, T)
     start = time.perf_counter()
-    mismatches = np.zeros(args.poses, np.int64)
-    for i in range(0, args.poses, args.chunk):
-        part = slice(i, min(i + args.chunk, args.poses))
-        ivs = jax.tree.map(lambda x, part=part: x[part], iv)
-        mismatches[part] = np.asarray(_sampled(robot, T[part], ivs, theta_blocks))
-        if i and i % (100 * args.chunk) == 0:
-            rate = (i + args.chunk) / (time.perf_counter() - start)
-            left = (args.poses - i) / rate
-            bad = mismatches[:i].sum()
-            print(f"  {i:,} poses, {bad} mismatches, ~{left:.0f} s left", flush=True)
+    mismatches = sampled_mismatches(robot, T, args.samples, iv, args.chunk, args.block, True)
     sampled_seconds = time.perf_counter() - start
     not_in, out, gap, ends = (np.asarray(x) for x in _ends(robot, T, iv))
 

@@ -30,6 +30,7 @@ import cobot_ik as ck  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
 from analytic_ik import machine  # noqa: E402
+from feasible_check import sampled_mismatches  # noqa: E402
 
 ROBOT = ck.IIWA14
 
@@ -75,26 +76,6 @@ def refined_grid_minimum(T, n=3600, chunk=500, iterations=60, branch=0):
         c, d = b - r * (b - a), a + r * (b - a)
         fc, fd = f(c), f(d)
     return np.minimum(best, np.minimum(fc, fd)), np.isfinite(best)
-
-
-def sampled_mismatches(T, samples, chunk=8):
-    """Samples where `feasible_swivel` and the IK disagree, over all 8 branches (the samples
-    within 1e-9 rad of an interval end are skipped)."""
-    theta = -np.pi + 2 * np.pi * (np.arange(samples) + 0.5) / samples
-    bad = 0
-    for branch in range(8):
-        iv = ck.feasible_swivel(ROBOT, T, branch)
-        for i in range(0, T.shape[0], chunk):
-            part = jax.tree.map(lambda x, i=i: x[i : i + chunk, None], iv)
-            ok = np.asarray(ck.ik(ROBOT, T[i : i + chunk, None], theta[None, :], branch).ok)
-            inside = np.asarray(part.contains(theta[None, :]))
-            lo, hi, valid = (np.asarray(x) for x in (part.lo, part.hi, part.valid))
-            near = np.zeros(ok.shape, bool)
-            for end in (lo, hi):
-                d = np.abs((theta[None, :, None] - end + np.pi) % (2 * np.pi) - np.pi)
-                near |= np.any(valid & (d < 1e-9), axis=-1)
-            bad += int(np.sum((ok != inside) & ~near))
-    return bad
 
 
 def solve_global_gap(T):
@@ -151,7 +132,7 @@ def main() -> None:
     if args.check:
         share = solve_global_gap(poses(args.check, seed=3))
         print(f"solve: {share:.2%} of {args.check} poses within 1e-6 of the refined 8-branch grid")
-        bad = sampled_mismatches(poses(args.check, seed=2), args.samples)
+        bad = sampled_mismatches(ROBOT, poses(args.check, seed=2), args.samples).sum()
         print(
             f"feasible_swivel vs {args.samples:,}-angle sampling, {args.check} poses x 8"
             f" branches: {bad} mismatching samples"

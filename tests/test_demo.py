@@ -2,6 +2,7 @@
 running the paper's experiments here would cost a minute of compilation; `make demo` runs them).
 """
 
+import jax
 import numpy as np
 from PIL import Image
 
@@ -16,7 +17,7 @@ def _stand_in(exp, batch=3):
     """`(Experiment, TrackResult)` with the shapes of `exp.perturbed(batch).run()`: the joint
     angles are the analytic IK along the nominal path at θ = 0, the errors made up."""
     exp = exp.perturbed(batch)
-    nominal = type(exp.path)(**{k: v[0] for k, v in vars(exp.path).items()})
+    nominal = jax.tree.map(lambda x: x[0], exp.path)
     t = np.linspace(0.0, paper.DURATION, STEPS)
     q = np.asarray(ck.ik(exp.robot, nominal.pose(t), 0.0).q)
     q = np.unwrap(q, axis=0)

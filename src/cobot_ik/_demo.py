@@ -20,7 +20,6 @@ from __future__ import annotations
 import os
 import pathlib
 import sys
-import tempfile
 import time
 
 ROBOT_NAMES = ("paper", "iiwa7", "iiwa14")
@@ -155,25 +154,14 @@ def paper_experiments(batch: int = 64) -> tuple[int, dict]:
     return (1 if failed else 0), results
 
 
-def _save(fig, path: pathlib.Path) -> None:
-    """`fig.savefig` to a temporary file beside `path`, then renamed onto it."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=110)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
-
-
 def write_figures(results: dict, out: str | os.PathLike) -> list[pathlib.Path]:
     """The demo's figures (module doc) from the results of `paper_experiments`, written into
     the folder `out` (created if missing); returns their paths."""
+    import jax
     import numpy as np
 
     from . import plot
+    from ._io import write_atomically
     from .paper import PAPER_POSITION_ERROR
 
     out = pathlib.Path(out)
@@ -182,10 +170,9 @@ def write_figures(results: dict, out: str | os.PathLike) -> list[pathlib.Path]:
     _, res_rk4 = results["rectilinear", "rk4"]
     _, res_c = results["curvilinear", "euler"]
     shoulder, res_s = results["through_shoulder", "euler"]
-    nominal = lambda r: type(r)(*(r.t, *(x[0] for x in r[1:])))  # noqa: E731 (entry 0)
-    res, res_rk4, res_s = nominal(res), nominal(res_rk4), nominal(res_s)
-    first = lambda p: type(p)(**{k: v[0] for k, v in vars(p).items()})  # noqa: E731
-    positions = np.asarray(first(rect.path).pose(res.t))[:, :3, 3]
+    nominal = lambda r: r._replace(**{f: getattr(r, f)[0] for f in r._fields[1:]})  # noqa: E731
+    res, res_rk4, res_s = nominal(res), nominal(res_rk4), nominal(res_s)  # path 0 (t is shared)
+    positions = np.asarray(jax.tree.map(lambda x: x[0], rect.path).pose(res.t))[:, :3, 3]
     robot = rect.robot
     figures = {
         "fig4b_configurations.png": plot.configurations(
@@ -225,10 +212,13 @@ def write_figures(results: dict, out: str | os.PathLike) -> list[pathlib.Path]:
             title="Fig. 6: the wrist centre through the shoulder singularity",
         ),
     }
-    written = []
-    for name, fig in figures.items():
-        _save(fig, out / name)
-        written.append(out / name)
+    written = [out / name for name in figures]
+    write_atomically(
+        {
+            path: lambda f, fig=fig: fig.savefig(f, format="png", dpi=110)
+            for path, fig in zip(written, figures.values(), strict=True)
+        }
+    )
     gif = out / "rectilinear.gif"
     plot.animate(robot, res.q, gif, t=res.t, every=30, path_points=positions, fps=20)
     written.append(gif)

@@ -37,27 +37,31 @@ def _check_chunk(chunk) -> int:
     return int(chunk)
 
 
+def _leading_length(leaves, what: str) -> int:
+    """The common leading length of the argument leaves of `what` (checked)."""
+    if not leaves:
+        raise ValueError(f"{what} needs at least one batched argument.")
+    for i, a in enumerate(leaves):
+        if np.ndim(a) == 0:
+            raise ValueError(
+                f"argument {i} of {what} (counting the leaves of pytree arguments) has"
+                " no leading batch axis (a scalar): every positional argument must be batched;"
+                " pass the others through a closure."
+            )
+    lengths = [np.shape(a)[0] for a in leaves]
+    if len(set(lengths)) > 1:
+        raise ValueError(
+            f"the batched arguments of {what} must share their leading length, got {lengths}."
+        )
+    return lengths[0]
+
+
 def _batched(batched_args) -> tuple[list[np.ndarray], object, int]:
     """The leaves of the arguments as NumPy arrays, their tree, and their common leading
     length."""
-    if not batched_args:
-        raise ValueError("solve_in_chunks needs at least one batched argument.")
     leaves, tree = jax.tree.flatten(tuple(batched_args))
     args = [np.asarray(a) for a in leaves]
-    for i, a in enumerate(args):
-        if a.ndim == 0:
-            raise ValueError(
-                f"argument {i} of solve_in_chunks (counting the leaves of pytree arguments) has"
-                " no leading batch axis (a scalar): every"
-                " positional argument must be batched; pass the others through a closure."
-            )
-    lengths = [a.shape[0] for a in args]
-    if len(set(lengths)) > 1:
-        raise ValueError(
-            f"the batched arguments of solve_in_chunks must share their leading length, got"
-            f" {lengths}."
-        )
-    return args, tree, lengths[0]
+    return args, tree, _leading_length(args, "solve_in_chunks")
 
 
 def _check_outputs(leaves, size: int) -> None:
@@ -238,30 +242,23 @@ def sharded(fn: Callable, mesh: Mesh | None = None) -> Callable:
     """
     mesh = batch_mesh() if mesh is None else mesh
     spec = PartitionSpec(BATCH_AXIS)
-    mapped = jax.jit(jax.shard_map(fn, mesh=mesh, in_specs=spec, out_specs=spec))
+
+    def checked(*args):  # traced once per shape: the check costs nothing on later calls
+        out = fn(*args)
+        _check_outputs(jax.tree.leaves(out), jax.tree.leaves(args)[0].shape[0])
+        return out
+
+    mapped = jax.jit(jax.shard_map(checked, mesh=mesh, in_specs=spec, out_specs=spec))
 
     def call(*batched_args):
-        leaves = jax.tree.leaves(batched_args)
-        lengths = {np.shape(x)[0] if np.ndim(x) else None for x in leaves}
-        if not leaves or None in lengths or len(lengths) != 1:
-            raise ValueError(
-                "the arguments of a sharded function must be arrays (or pytrees of arrays)"
-                f" sharing one leading batch length, got {sorted(map(str, lengths))}."
-            )
-        (n,) = lengths
+        n = _leading_length(jax.tree.leaves(batched_args), "a sharded function")
         pad = -n % mesh.size
         if pad:
             batched_args = jax.tree.map(
                 lambda x: jnp.concatenate([x, jnp.repeat(jnp.asarray(x)[-1:], pad, 0)]),
                 batched_args,
             )
-        batched_args = shard_batch(batched_args, mesh)
-        per_device = jax.tree.map(
-            lambda x: jax.ShapeDtypeStruct(((n + pad) // mesh.size, *x.shape[1:]), x.dtype),
-            batched_args,
-        )
-        _check_outputs(jax.tree.leaves(jax.eval_shape(fn, *per_device)), (n + pad) // mesh.size)
-        out = mapped(*batched_args)
+        out = mapped(*shard_batch(batched_args, mesh))
         return jax.tree.map(lambda x: x[:n], out) if pad else out
 
     return call
