@@ -1,4 +1,5 @@
-"""`solve_in_chunks`: equal to the plain call, one compilation, empty batches, bad arguments."""
+"""`solve_in_chunks`: equal to the plain call, one compilation, empty batches, bad arguments;
+streaming from `NpyReader` into an `out` function."""
 
 import functools
 
@@ -8,7 +9,7 @@ import numpy as np
 import pytest
 
 import cobot_ik as ck
-from cobot_ik.batching import solve_in_chunks
+from cobot_ik.batching import NpyReader, solve_in_chunks
 
 from helpers import random_q
 
@@ -29,14 +30,24 @@ def _assert_same(a, b) -> None:
 
 
 def test_ik_equals_the_plain_call():
-    # 10 poses in chunks of 4: 4 + 4 + 2 (padded to 4); per-pose swivel angles and branches.
+    # 10 poses in chunks of 4: 4 + 4 + 2 (padded to 4 by repeating the last pose); per-pose
+    # swivel angles and branches. Bit for bit the plain calls on the chunks; the plain call on
+    # all 10 to rounding (XLA's code, and so its last bit, depends on the batch length).
     T = _poses(10)
     rng = np.random.default_rng(1)
     swivel, branch = rng.uniform(-np.pi, np.pi, 10), rng.integers(0, 8, 10).astype(np.int32)
     chunked = solve_in_chunks(functools.partial(ck.ik, ROBOT), T, swivel, branch, chunk=4)
     assert isinstance(chunked, ck.IKSolution)
     assert chunked.q.shape == (10, 7) and chunked.q.dtype == np.float64
-    _assert_same(chunked, ck.ik(ROBOT, T, swivel, branch))
+    pad = lambda x: np.concatenate([x[8:], x[9:], x[9:]])  # noqa: E731
+    pieces = [(x[0:4] for x in (T, swivel, branch)), (x[4:8] for x in (T, swivel, branch))]
+    plain = [ck.ik(ROBOT, *args) for args in pieces]
+    plain.append(jax.tree.map(lambda x: x[:2], ck.ik(ROBOT, pad(T), pad(swivel), pad(branch))))
+    _assert_same(chunked, jax.tree.map(lambda *xs: np.concatenate(xs), *plain))
+    whole = ck.ik(ROBOT, T, swivel, branch)
+    np.testing.assert_allclose(chunked.q, whole.q, rtol=0, atol=1e-15)
+    np.testing.assert_array_equal(chunked.ok, whole.ok)
+    np.testing.assert_array_equal(chunked.status, whole.status)
 
 
 def test_solve_equals_the_plain_call():
@@ -117,6 +128,7 @@ def test_progress_bar_on_stderr(capsys):
         ((np.zeros((3, 4, 4)), 0.5), {}, "no leading batch axis"),
         ((np.zeros((3, 4, 4)),), {"chunk": 0}, "chunk must be a positive integer"),
         ((np.zeros((3, 4, 4)),), {"chunk": 2.5}, "chunk must be a positive integer"),
+        ((np.zeros((3, 4, 4)),), {"out": []}, "out must be None or a function"),
     ],
 )
 def test_bad_arguments(args, kwargs, match):
@@ -128,3 +140,40 @@ def test_bad_arguments(args, kwargs, match):
 def test_outputs_without_the_batch_axis_are_rejected(n):
     with pytest.raises(ValueError, match="leading batch axis"):
         solve_in_chunks(lambda x: jnp.sum(x), np.ones((n, 3)), chunk=2)
+
+
+def test_streamed_from_a_file_into_out_equals_the_gathered_result(tmp_path):
+    # 10 poses from an NpyReader (read a chunk at a time) in chunks of 4, the results handed to
+    # `out` in order, the padding dropped; equal bit for bit to the gathered call on arrays.
+    T = _poses(10, seed=4)
+    swivel = np.linspace(-2, 2, 10)
+    np.save(tmp_path / "T.npy", T)
+    reader = NpyReader(tmp_path / "T.npy")
+    assert reader.shape == (10, 4, 4) and reader.dtype == np.float64 and len(reader) == 10
+    np.testing.assert_array_equal(reader[3:7], T[3:7])
+    np.testing.assert_array_equal(reader[8:20], T[8:])  # clipped like a NumPy slice
+    assert reader[5:5].shape == (0, 4, 4)
+
+    fn = functools.partial(ck.ik, ROBOT)
+    pieces = []
+    result = solve_in_chunks(fn, reader, swivel, chunk=4, out=lambda *p: pieces.append(p))
+    assert result is None
+    assert [start for start, _ in pieces] == [0, 4, 8]
+    assert [sol.q.shape for _, sol in pieces] == [(4, 7), (4, 7), (2, 7)]
+    streamed = jax.tree.map(lambda *xs: np.concatenate(xs), *[sol for _, sol in pieces])
+    _assert_same(streamed, solve_in_chunks(fn, T, swivel, chunk=4))
+
+
+def test_npy_reader_refuses_what_it_cannot_read(tmp_path):
+    np.save(tmp_path / "f.npy", np.asfortranarray(np.ones((3, 2))))
+    with pytest.raises(ValueError, match="Fortran"):
+        NpyReader(tmp_path / "f.npy")
+    np.save(tmp_path / "ok.npy", np.ones((3, 2)))
+    reader = NpyReader(tmp_path / "ok.npy")
+    with pytest.raises(IndexError, match="step 1"):
+        reader[::2]
+    with pytest.raises(IndexError, match="step 1"):
+        reader[0]
+    (tmp_path / "short.npy").write_bytes((tmp_path / "ok.npy").read_bytes()[:-8])
+    with pytest.raises(ValueError, match="shorter"):
+        NpyReader(tmp_path / "short.npy")[0:3]
