@@ -130,3 +130,50 @@ def test_sampled_path_interpolates_smoothly(line):
         SampledPath.from_poses(times[::-1], poses)
     with pytest.raises(ValueError, match="poses"):
         SampledPath.from_poses(times, poses[:-1])
+
+
+@pytest.mark.parametrize("kind", ["line", "arc", "sampled"])
+def test_frame_rate_is_the_time_derivative_of_the_pose(line, kind):
+    # The closed forms of `frame_rate` (line, arc) and the autodiff fallback (sampled) against
+    # central differences of `pose`, along the path and at the ends (where the rate is 0),
+    # for a batch of paths; `frame` equals `pose`.
+    from cobot_ik.trajectory import SampledPath
+
+    if kind == "arc":
+        path = ArcPath(
+            jnp.array([0.3, -0.2, 0.3]),
+            jnp.array([0.45, 0.0, 0.35]),
+            jnp.array([0.3, 0.25, 0.4]),
+            jnp.array([0.1, -0.7, 0.2]),
+            jnp.array([0.9, 0.3, -1.1]),
+            jnp.asarray(2.0),
+        )
+    elif kind == "sampled":  # a batch of two, built from samples (knots every 0.05 s)
+        times = jnp.linspace(0.0, 2.0, 41)
+        poses = jax.vmap(line.pose)(times)
+        moved = poses.at[:, :3, 3].add(0.05)
+        path = SampledPath.from_poses(jnp.stack([times, times]), jnp.stack([poses, moved]))
+    else:
+        path = line
+    if kind != "sampled":
+        batch = jax.tree.map(lambda x: jnp.stack([x, x + 0.05]), path)
+        batch = batch.replace(duration=jnp.stack([path.duration, path.duration]))
+    else:
+        batch = path
+    t = jnp.array([0.0, 0.37, 1.01, 1.61, 2.0])[:, None]  # (5, 1) against a batch of 2
+
+    (rot, p), (rot_dot, p_dot) = jax.jit(batch.frame_rate)(t)
+    matrix = lambda frame: jnp.stack([jnp.stack(c, -1) for c in frame], -1)  # noqa: E731
+    T = batch.pose(t)
+    np.testing.assert_allclose(matrix(rot), T[..., :3, :3], atol=1e-15)
+    np.testing.assert_allclose(jnp.stack(p, -1), T[..., :3, 3], atol=1e-15)
+    h = 1e-6
+    inside = jnp.clip(t, h, 2.0 - h)  # one-sided at the ends would see the hold
+    dT = (batch.pose(inside + h) - batch.pose(inside - h)) / (2 * h)
+    (_, _), (rot_in, p_in) = batch.frame_rate(inside)
+    np.testing.assert_allclose(matrix(rot_in), dT[..., :3, :3], atol=1e-8)
+    np.testing.assert_allclose(jnp.stack(p_in, -1), dT[..., :3, 3], atol=1e-8)
+    if kind != "sampled":  # eq. 20 starts and ends at rest
+        for k in (0, -1):
+            assert float(jnp.abs(matrix(rot_dot)[k]).max()) == 0.0
+            assert float(jnp.abs(jnp.stack(p_dot, -1)[k]).max()) == 0.0

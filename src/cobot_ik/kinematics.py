@@ -47,8 +47,12 @@ def _paper_chain(robot: Robot, theta, n: int) -> list[tuple[v.Frame, v.Vec]]:
     d = {0: robot.d1, 2: robot.d3, 4: robot.d5, 6: robot.d7}  # the nonzero d_i of Table 1
     frame, origin = _IDENTITY, (0.0, 0.0, 0.0)
     out = []
+    angles = theta if isinstance(theta, list | tuple) else [theta[..., i] for i in range(n)]
+    # Stored once: every later entry of the chain uses every earlier sine and cosine, and XLA's
+    # CPU loops would recompute them for each (see `v.materialize`).
+    sines = v.materialize([_math.sincos(a) for a in angles[:n]])
     for i in range(n):
-        s, c = _math.sincos(theta[i] if isinstance(theta, list | tuple) else theta[..., i])
+        s, c = sines[i]
         if i in d:  # eq. 1: the translation d_i runs along the previous z axis
             origin = v.add(origin, v.scale(d[i], frame[2]))
         frame = v.dh_step(frame, c, s, _SIN_ALPHA[i]) if i < 6 else v.rz_step(frame, c, s)

@@ -21,13 +21,34 @@ def euler_zyz(phi) -> jax.Array:
         `(..., 3, 3)` rotation matrices.
     """
     phi = jnp.asarray(phi)
-    (s1, c1), (s2, c2), (s3, c3) = (_math.sincos(phi[..., i]) for i in range(3))
-    rows = (
-        (c1 * c2 * c3 - s1 * s3, -c1 * c2 * s3 - s1 * c3, c1 * s2),
-        (s1 * c2 * c3 + c1 * s3, -s1 * c2 * s3 + c1 * c3, s1 * s2),
-        (-s2 * c3, s2 * s3, c2),
+    columns = _euler_zyz_frame(tuple(phi[..., i] for i in range(3)))
+    return jnp.stack([jnp.stack(column, axis=-1) for column in columns], axis=-1)
+
+
+def _euler_zyz_frame_rate(phi: tuple, phi_dot: tuple) -> tuple[v.Frame, v.Frame]:
+    """`_euler_zyz_frame(phi)` and its time derivative for angle rates `phi_dot` (rad/s):
+    `Ṙ = [ω]x R` with `ω = φ̇1 z0 + φ̇2 Rz(φ1) y0 + φ̇3 z` (z the third column of R)."""
+    (s1, c1), (s2, c2), (s3, c3) = v.materialize([_math.sincos(a) for a in phi])
+    frame = _zyz_columns(s1, c1, s2, c2, s3, c3)
+    d1, d2, d3 = phi_dot
+    z = frame[2]
+    omega = (d3 * z[0] - d2 * s1, d3 * z[1] + d2 * c1, d1 + d3 * z[2])
+    return frame, tuple(v.cross(omega, column) for column in frame)
+
+
+def _zyz_columns(s1, c1, s2, c2, s3, c3) -> v.Frame:
+    return (
+        (c1 * c2 * c3 - s1 * s3, s1 * c2 * c3 + c1 * s3, -s2 * c3),
+        (-c1 * c2 * s3 - s1 * c3, -s1 * c2 * s3 + c1 * c3, s2 * s3),
+        (c1 * s2, s1 * s2, c2),
     )
-    return jnp.stack([jnp.stack(row, axis=-1) for row in rows], axis=-2)
+
+
+def _euler_zyz_frame(phi: tuple) -> v.Frame:
+    """The columns of `euler_zyz` for the angles `(φ1, φ2, φ3)`, three arrays (struct of
+    arrays). The sines are stored once (`v.materialize`): every entry uses two or three."""
+    sines = v.materialize([_math.sincos(a) for a in phi])
+    return _zyz_columns(*(x for pair in sines for x in pair))
 
 
 def rotation_error(R_a, R_b) -> jax.Array:

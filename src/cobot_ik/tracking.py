@@ -80,9 +80,20 @@ class TrackResult(NamedTuple):
 
 
 def _desired(robot: Robot, path, t):
-    """The path's flange pose at t in the paper's frame: (rotation columns, position)."""
-    T = path.pose(t)
-    return _remove_base_tool(robot, v.frame_of_matrix(T), v.unstack(T[..., :3, 3]))
+    """The path's flange pose at t in the paper's frame and its time derivative:
+    `((rot7, p7), (rot7_dot, p7_dot))`, rotation columns and positions, struct of arrays."""
+    t = jnp.asarray(t)
+    if hasattr(path, "frame_rate"):  # the library's paths: closed forms, nothing stacked
+        pose, rate = v.materialize(path.frame_rate(t))
+    else:  # any pytree with pose(t)
+
+        def frame(t):
+            T = path.pose(t)
+            return v.frame_of_matrix(T), v.unstack(T[..., :3, 3])
+
+        pose, rate = jax.jvp(frame, (t,), (jnp.ones_like(t),))
+    # base⁻¹ · T · tool⁻¹ is linear in T: its derivative is the same map of Ṫ.
+    return jax.jvp(lambda pose: _remove_base_tool(robot, *pose), (pose,), (rate,))
 
 
 def _wrist_of_flange(robot: Robot, rot7: v.Frame, p7: v.Vec) -> v.Vec:
@@ -109,7 +120,7 @@ def _wrist_jacobian_soa(robot: Robot, qp: tuple) -> tuple:
     cols = tuple(
         v.scale(robot.sign[..., k], v.cross(z, v.sub(r5, o))) for k, (z, o) in enumerate(axes)
     )
-    return r5, cols, frame4
+    return v.materialize((r5, cols, frame4))
 
 
 def _cofactors(a: tuple) -> tuple:
@@ -150,7 +161,7 @@ def _dls_rate(cols, target: v.Vec, k, z0):
     """q̇_p of eq. 18: J5ᵀ (J5 J5ᵀ + k I)⁻¹ target + (I - J5⁺ J5) z0, J5⁺ the damped inverse."""
     gram = _gram(cols)
     damped = (gram[0] + k, gram[1], gram[2], gram[3] + k, gram[4], gram[5] + k)
-    x = _solve3(damped, target)
+    x = v.materialize(_solve3(damped, target))
     rate = [v.dot(c, x) for c in cols]
     if z0 is not None:
         jz = (
@@ -183,6 +194,7 @@ def _wrist_angles(robot: Robot, frame4, rot7, previous, tiny):
     """
     (c5, s5), (c6, s6), (c7, s7) = _wrist_sines(frame4, rot7, tiny)
     t5, t6, t7 = _math.atan2(s5, c5), _math.atan2(s6, c6), _math.atan2(s7, c7)
+    t5, t6, t7, c6, s6 = v.materialize((t5, t6, t7, c6, s6))
     sign, offset = robot.sign[..., 4:], robot.offset[..., 4:]
     # Previous angles in the paper's convention, to measure distances there.
     d5, d6, d7 = (sign[..., i] * previous[i] + offset[..., i] for i in range(3))
@@ -356,9 +368,7 @@ def _track_full(robot, path, q0, dt, steps, gain, eps0, w0, integrator):
     sign = [robot.sign[..., i] for i in range(7)]
 
     def desired(t):
-        (rot7, p7), (rot7_dot, p7_dot) = jax.jvp(
-            lambda t: _desired(robot, path, t), (t,), (jnp.ones_like(t),)
-        )
+        (rot7, p7), (rot7_dot, p7_dot) = _desired(robot, path, t)
         # ω from Ṙ = [ω]x R: ω = ½ Σ_i r_i × ṙ_i over the columns.
         omega = v.scale(0.5, functools.reduce(v.add, map(v.cross, rot7, rot7_dot)))
         return rot7, p7, p7_dot, omega
@@ -413,9 +423,7 @@ def _track(robot, path, q0, dt, steps, gain, eps0, w0, null_space, integrator):
     def rate(qp, previous, t, r5_d=None, r5_d_rate=None):
         """q̇_p of eq. 18 at (q_p, t), with what the step reports."""
         if r5_d is None:
-            (rot7, p7), (rot7_dot, p7_dot) = jax.jvp(
-                lambda t: _desired(robot, path, t), (t,), (jnp.ones_like(t),)
-            )
+            (rot7, p7), (rot7_dot, p7_dot) = _desired(robot, path, t)
             r5_d = _wrist_of_flange(robot, rot7, p7)
             r5_d_rate = _wrist_of_flange(robot, rot7_dot, p7_dot)
         r5, cols, _ = _wrist_jacobian_soa(robot, qp)
@@ -436,9 +444,7 @@ def _track(robot, path, q0, dt, steps, gain, eps0, w0, null_space, integrator):
 
     def step(carry, t):
         qp, previous = carry
-        (rot7, p7), (rot7_dot, p7_dot) = jax.jvp(
-            lambda t: _desired(robot, path, t), (t,), (jnp.ones_like(t),)
-        )
+        (rot7, p7), (rot7_dot, p7_dot) = _desired(robot, path, t)
         rot7, p7, rot7_dot, p7_dot = v.materialize((rot7, p7, rot7_dot, p7_dot))
         r5_d = _wrist_of_flange(robot, rot7, p7)
         r5_d_rate = _wrist_of_flange(robot, rot7_dot, p7_dot)

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import _checks, _math
 from . import _vec as v
-from .rotations import euler_zyz
+from .rotations import _euler_zyz_frame, _euler_zyz_frame_rate
 
 __all__ = ["ArcPath", "LinePath", "SampledPath", "motion_law"]
 
@@ -38,11 +38,22 @@ def motion_law(t, duration, s_start=0.0, s_end=1.0) -> tuple[jax.Array, jax.Arra
         `(s, ds/dt)`, broadcast shapes.
     """
     tau = jnp.clip(t / duration, 0.0, 1.0)
-    sin, cos = _math.sincos(2 * np.pi * tau)
+    sin, cos = v.materialize(_math.sincos(2 * np.pi * tau))
     inside = (t > 0) & (t < duration)
     shape = tau - sin / (2 * np.pi)
     rate = jnp.where(inside, (1 - cos) / duration, 0.0)
     return s_start + (s_end - s_start) * shape, (s_end - s_start) * rate
+
+
+def _lerp(start: jax.Array, end: jax.Array, s) -> v.Vec:
+    """`start + s (end - start)` for `(..., 3)` fields and `s (...)`, as three arrays."""
+    return tuple(start[..., i] + s * (end[..., i] - start[..., i]) for i in range(3))
+
+
+def _lerp_rate(start: jax.Array, end: jax.Array, s, s_dot) -> tuple[v.Vec, v.Vec]:
+    """`_lerp(start, end, s)` and its rate `s_dot (end - start)`."""
+    delta = tuple(end[..., i] - start[..., i] for i in range(3))
+    return tuple(start[..., i] + s * delta[i] for i in range(3)), tuple(s_dot * d for d in delta)
 
 
 def _pose(rotation: jax.Array, position: jax.Array) -> jax.Array:
@@ -57,6 +68,18 @@ class _Path:
     def replace(self, **changes):
         """A copy with some fields changed."""
         return dataclasses.replace(self, **changes)
+
+    def frame(self, t) -> tuple[v.Frame, v.Vec]:
+        """The pose of `pose(t)` as struct of arrays: (rotation columns, position), each
+        entry an array of shape `(...)`."""
+        T = self.pose(t)
+        return v.frame_of_matrix(T), v.unstack(T[..., :3, 3])
+
+    def frame_rate(self, t) -> tuple[tuple[v.Frame, v.Vec], tuple[v.Frame, v.Vec]]:
+        """`frame(t)` and its time derivative (per second), what the tracker evaluates at
+        every step; by forward-mode autodiff unless a path gives it in closed form."""
+        t = jnp.asarray(t)
+        return jax.jvp(self.frame, (t,), (jnp.ones_like(t),))
 
 
 @jax.tree_util.register_dataclass
@@ -78,11 +101,20 @@ class LinePath(_Path):
 
     def pose(self, t) -> jax.Array:
         """Desired tool pose at time `t` (s): `(..., 4, 4)`."""
+        return v.pose_matrix(*self.frame(t))
+
+    def frame(self, t) -> tuple[v.Frame, v.Vec]:
         s, _ = motion_law(t, self.duration)
-        s = jnp.asarray(s)[..., None]
-        position = self.p_start + s * (self.p_end - self.p_start)
-        euler = self.euler_start + s * (self.euler_end - self.euler_start)
-        return _pose(euler_zyz(euler), position)
+        position = _lerp(self.p_start, self.p_end, s)
+        return _euler_zyz_frame(_lerp(self.euler_start, self.euler_end, s)), position
+
+    def frame_rate(self, t):
+        s, s_dot = motion_law(t, self.duration)
+        position, velocity = _lerp_rate(self.p_start, self.p_end, s, s_dot)
+        rotation, rotation_rate = _euler_zyz_frame_rate(
+            *_lerp_rate(self.euler_start, self.euler_end, s, s_dot)
+        )
+        return (rotation, position), (rotation_rate, velocity)
 
 
 @jax.tree_util.register_dataclass
@@ -131,13 +163,30 @@ class ArcPath(_Path):
 
     def pose(self, t) -> jax.Array:
         """Desired tool pose at time `t` (s): `(..., 4, 4)`."""
+        return v.pose_matrix(*self.frame(t))
+
+    def frame(self, t) -> tuple[v.Frame, v.Vec]:
         center, radius, e1, e2, sweep = self.circle()
         s, _ = motion_law(t, self.duration)
         sin, cos = _math.sincos(s * sweep)
-        position = center + radius[..., None] * (cos[..., None] * e1 + sin[..., None] * e2)
-        s = jnp.asarray(s)[..., None]
-        euler = self.euler_start + s * (self.euler_end - self.euler_start)
-        return _pose(euler_zyz(euler), position)
+        position = tuple(
+            center[..., i] + radius * (cos * e1[..., i] + sin * e2[..., i]) for i in range(3)
+        )
+        return _euler_zyz_frame(_lerp(self.euler_start, self.euler_end, s)), position
+
+    def frame_rate(self, t):
+        center, radius, e1, e2, sweep = self.circle()
+        s, s_dot = motion_law(t, self.duration)
+        sin, cos = _math.sincos(s * sweep)
+        position = tuple(
+            center[..., i] + radius * (cos * e1[..., i] + sin * e2[..., i]) for i in range(3)
+        )
+        speed = radius * sweep * s_dot  # m/s along the arc
+        velocity = tuple(speed * (cos * e2[..., i] - sin * e1[..., i]) for i in range(3))
+        rotation, rotation_rate = _euler_zyz_frame_rate(
+            *_lerp_rate(self.euler_start, self.euler_end, s, s_dot)
+        )
+        return (rotation, position), (rotation_rate, velocity)
 
 
 def _spline_second_derivatives(times: jax.Array, values: jax.Array) -> jax.Array:
