@@ -1,9 +1,9 @@
-# The three commands of cobot-ik. Each creates .venv (Python >= 3.11) if it is missing.
+# The commands of cobot-ik. Each creates .venv (Python >= 3.11) if it is missing.
 PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 
-.PHONY: demo test bench lint clean
+.PHONY: demo test bench peers lint clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -30,10 +30,24 @@ lint: $(VENV)/.installed-dev
 test: lint
 	$(BIN)/python -m pytest -n 2 --dist loadfile
 
+# The benchmark suite: writes benchmarks/results.json, results.md and throughput.png (about
+# 25 minutes on 2 cores; `$(BIN)/python benchmarks/run.py --quick` is a smoke run).
 bench: $(VENV)/.installed
-	$(BIN)/python benchmarks/analytic_ik.py
-	$(BIN)/python benchmarks/tracking.py
-	$(BIN)/python benchmarks/swivel.py
+	$(BIN)/python benchmarks/run.py
+
+# The peer libraries (EAIK, TRAC-IK, pytorch-kinematics with the CPU torch) in a venv of their
+# own, so that the test suite's stays lean; writes benchmarks/peers.json, which `make bench`
+# puts into results.md.
+PEERS := .venv-peers
+
+$(PEERS)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(PEERS)
+	$(PEERS)/bin/python -m pip install --quiet --upgrade pip
+	$(PEERS)/bin/python -m pip install --quiet -e ".[peers]"
+	touch $@
+
+peers: $(PEERS)/.installed
+	$(PEERS)/bin/python benchmarks/peers.py
 
 clean:
-	rm -rf $(VENV) build src/*.egg-info .pytest_cache .ruff_cache
+	rm -rf $(VENV) $(PEERS) build src/*.egg-info .pytest_cache .ruff_cache

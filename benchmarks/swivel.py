@@ -29,7 +29,7 @@ import numpy as np  # noqa: E402
 import cobot_ik as ck  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
-from analytic_ik import machine  # noqa: E402
+from common import machine  # noqa: E402
 from feasible_check import sampled_mismatches  # noqa: E402
 
 ROBOT = ck.IIWA14

@@ -1,0 +1,213 @@
+"""The benchmark suite: analytic IK, tracking, swivel choice and memory, against references.
+
+    python benchmarks/run.py [--quick] [--skip-memory] [--out benchmarks]     (make bench)
+
+Runs, in one process (memory cases in processes of their own):
+- `analytic_ik.measure`: ik, ik_all, fk, the vectorised NumPy IK and the limit kernel, paper arm,
+  float32 and float64, batches 1 to 10^6;
+- `tracking.measure`: the decoupled and full-Jacobian trackers and the limit kernel, float32
+  and float64, 1 to 10^4 paths of 3,001 steps;
+- the swivel choice on the iiwa 14 (`optimize_swivel`, `feasible_swivel`, `solve`);
+- `memory.measure`: peak resident memory, one call against streamed `solve_in_chunks`;
+and writes, in `--out`: `results.json` (the machine, versions, date and commit, and every row),
+`results.md` (the same as markdown tables, with the peers' table of `peers.json` when
+`benchmarks/peers.py` has written one) and `throughput.png` (throughput against batch size,
+with the references). `--quick` is a smoke run with small sizes (minutes), not for quoting.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+import cobot_ik as ck  # noqa: E402
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+import analytic_ik  # noqa: E402
+import memory  # noqa: E402
+import tracking  # noqa: E402
+from common import compile_and_time, machine_info  # noqa: E402
+from limit import ik_counts, track_step_counts  # noqa: E402
+from swivel import poses  # noqa: E402
+
+
+def swivel_rows(n_optimize: int, n_solve: int, repeats: int) -> list[dict]:
+    """Poses/s of the swivel choice on the iiwa 14, float64 (compilation excluded)."""
+    robot = ck.IIWA14
+    T, Ts = poses(n_optimize, seed=0), poses(n_solve, seed=1)
+    cases = [
+        ("optimize_swivel (limit_cost, branch 0)", T, lambda T: ck.optimize_swivel(robot, T)),
+        ("feasible_swivel (one branch)", T, lambda T: ck.feasible_swivel(robot, T)),
+        ("solve (8 branches, global)", Ts, lambda T: ck.solve(robot, T)),
+    ]
+    rows = []
+    for name, T, fn in cases:
+        first, t = compile_and_time(fn, T, repeats=repeats)
+        rows.append(
+            {
+                "operation": name,
+                "batch": int(T.shape[0]),
+                "per_s": T.shape[0] / t,
+                "first_call_s": first,
+            }
+        )
+    return rows
+
+
+def swivel_table(rows: list[dict]) -> str:
+    lines = [
+        "| operation (iiwa 14, float64) | batch | poses/s | first call s |",
+        "|---|---:|---:|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['operation']} | {r['batch']:,} | {r['per_s']:,.0f} | {r['first_call_s']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def headline(results: dict) -> dict:
+    """The ratios the README quotes: at the largest float64 batch, limit / measured."""
+    ik = max(
+        (r for r in results["analytic_ik"] if r["dtype"] == "float64"), key=lambda r: r["batch"]
+    )
+    track = max(
+        (r for r in results["tracking"] if r["dtype"] == "float64"), key=lambda r: r["decoupled"]
+    )
+    return {
+        "ik_batch": ik["batch"],
+        "ik_per_s": ik["ik"],
+        "ik_limit_per_s": ik["limit"],
+        "ik_limit_ratio": ik["limit"] / ik["ik"],
+        "ik_numpy_speedup": None if ik["numpy_ik"] is None else ik["ik"] / ik["numpy_ik"],
+        "track_batch": track["batch"],
+        "track_steps_per_s": track["decoupled"],
+        "track_limit_per_s": track["limit"],
+        "track_limit_ratio": track["limit"] / track["decoupled"],
+    }
+
+
+def markdown(results: dict) -> str:
+    m, h = results["machine"], results["headline"]
+    versions = ", ".join(f"{k} {v}" for k, v in m["versions"].items() if v)
+    parts = [
+        "# cobot-ik benchmarks",
+        "",
+        f"{m['cpu']}, {m['cores']} cores, {m['memory_gib']:.0f} GiB; {m['platform']};"
+        f" python {m['python']}; {versions}; commit {m['commit']}; {m['date']}."
+        f"{' QUICK RUN (small sizes): not for quoting.' if results['quick'] else ''}",
+        "",
+        "Rates are medians over repeats, compilation apart. The limit is a fused elementwise"
+        " kernel with the stage's transcendental operations, counted from its jaxpr"
+        f" (`limit.py`): ik {results['counts']['ik']}, one tracker step"
+        f" {results['counts']['track_step']}.",
+        "",
+        f"**Headline (float64):** ik at batch {h['ik_batch']:,}: {h['ik_per_s'] / 1e6:.2f} M"
+        f" poses/s, the limit {h['ik_limit_per_s'] / 1e6:.2f} M/s, **limit / ik ="
+        f" {h['ik_limit_ratio']:.2f}**; tracking at {h['track_batch']:,} paths:"
+        f" {h['track_steps_per_s'] / 1e6:.2f} M steps/s, the limit"
+        f" {h['track_limit_per_s'] / 1e6:.2f} M/s, **limit / tracking ="
+        f" {h['track_limit_ratio']:.1f}**.",
+        "",
+        "## Analytic IK (paper arm)",
+        "",
+        analytic_ik.table(results["analytic_ik"]),
+        "",
+        "## Tracking (paper's rectilinear path, perturbed; 3,001 steps, Euler)",
+        "",
+        tracking.table(results["tracking"]),
+        "",
+        "## Swivel choice",
+        "",
+        swivel_table(results["swivel"]),
+    ]
+    if results.get("memory"):
+        parts += ["", "## Peak resident memory", "", memory.table(results["memory"])]
+    if results.get("peers") and "table" in results["peers"]:
+        parts += ["", "## Peers (`peers.py`, its own run)", "", results["peers"]["table"]]
+    return "\n".join(parts) + "\n"
+
+
+def plot(results: dict, path: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2))
+    for dtype, style in (("float64", "-"), ("float32", ":")):
+        rows = [r for r in results["analytic_ik"] if r["dtype"] == dtype]
+        n = [r["batch"] for r in rows]
+        a.loglog(n, [r["ik"] for r in rows], "C0" + style, marker="o", label=f"ik {dtype}")
+        a.loglog(n, [r["limit"] for r in rows], "C3" + style, label=f"limit {dtype}")
+        if rows and rows[0]["numpy_ik"] is not None:
+            a.loglog(n, [r["numpy_ik"] for r in rows], "C2" + style, label=f"NumPy {dtype}")
+        rows = [r for r in results["tracking"] if r["dtype"] == dtype]
+        n = [r["batch"] for r in rows]
+        b.loglog(
+            n, [r["decoupled"] for r in rows], "C0" + style, marker="o", label=f"decoupled {dtype}"
+        )
+        if rows and rows[0]["full"] is not None:
+            b.loglog(n, [r["full"] for r in rows], "C1" + style, label=f"full J {dtype}")
+        b.loglog(n, [r["limit"] for r in rows], "C3" + style, label=f"limit {dtype}")
+    a.set(xlabel="batch (poses)", ylabel="poses / s", title="analytic IK")
+    b.set(xlabel="batch (paths of 3,001 steps)", ylabel="trajectory-steps / s", title="tracking")
+    for ax in (a, b):
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"{results['machine']['cpu']}, {results['machine']['cores']} cores", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def _peers(path: str) -> dict | None:
+    if not os.path.exists(path):
+        return None
+    with open(path) as f:
+        return json.load(f)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="small sizes: a smoke run")
+    parser.add_argument("--skip-memory", action="store_true")
+    parser.add_argument("--out", default=HERE, help="folder for results.json/.md and the plot")
+    args = parser.parse_args()
+    q = args.quick
+    results = {"machine": machine_info(), "quick": q}
+    results["counts"] = {"ik": ik_counts(ck.PAPER_ARM), "track_step": track_step_counts()}
+    print("## analytic IK\n" + analytic_ik.HEADER, flush=True)
+    batches = analytic_ik.BATCHES[: 4 if q else None]
+    results["analytic_ik"] = analytic_ik.measure(batches=batches, repeats=2 if q else 7)
+    print("## tracking\n" + tracking.HEADER, flush=True)
+    batches = tracking.BATCHES[: 2 if q else None]
+    results["tracking"] = tracking.measure(batches, 301 if q else 3001, repeats=2 if q else 3)
+    print("## swivel", flush=True)
+    results["swivel"] = swivel_rows(200 if q else 5000, 200 if q else 5000, 2 if q else 3)
+    print(swivel_table(results["swivel"]), flush=True)
+    if not args.skip_memory:
+        print("## memory", flush=True)
+        results["memory"] = memory.measure(q)
+        print(memory.table(results["memory"]), flush=True)
+    results["peers"] = _peers(os.path.join(HERE, "peers.json"))
+    results["headline"] = headline(results)
+    os.makedirs(args.out, exist_ok=True)
+    with open(os.path.join(args.out, "results.json"), "w") as f:
+        json.dump(
+            results, f, indent=2, default=lambda x: x.item() if hasattr(x, "item") else str(x)
+        )
+    with open(os.path.join(args.out, "results.md"), "w") as f:
+        f.write(markdown(results))
+    plot(results, os.path.join(args.out, "throughput.png"))
+    print(f"wrote results.json, results.md and throughput.png in {args.out}")
+
+
+if __name__ == "__main__":
+    main()
