@@ -3,7 +3,7 @@
     python benchmarks/memory.py [--quick] [--json out.json]
 
 Each case runs in a fresh Python process (`--case NAME`), which reports its own peak resident
-set size (`ru_maxrss`) and wall time; the process's floor (Python, JAX, cobot-ik imported and
+set size (VmHWM) and wall time; the process's floor (Python, JAX, cobot-ik imported and
 one small call compiled) is measured the same way. Cases (float64, iiwa 14 / paper arm):
 - `ik` on 10^6 poses in one call (poses made in the process by FK of random configurations);
 - `track` of 10^4 perturbed rectilinear paths × 3,001 steps in one call (all its outputs);
@@ -183,6 +183,16 @@ CASES = {
 }
 
 
+def _peak_rss_kib() -> int:
+    """This process's peak resident set size, KiB: VmHWM, which starts afresh at exec (unlike
+    `ru_maxrss`, which a process started from a big one inherits), else `ru_maxrss`."""
+    try:
+        with open("/proc/self/status") as f:
+            return next(int(line.split()[1]) for line in f if line.startswith("VmHWM:"))
+    except (OSError, StopIteration, ValueError):
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+
+
 def run_case(name: str, n: int, workdir: str) -> dict:
     """Run case `name` with size `n` in a fresh process; its report with `peak_rss_mib`."""
     done = subprocess.run(
@@ -228,7 +238,7 @@ def main() -> None:
     if args.case:  # one case, in this process: print its report as the last line
         start = time.perf_counter()
         report = CASES[args.case](args.n, args.workdir)
-        peak_kib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
+        peak_kib = _peak_rss_kib()
         report |= {
             "case": args.case,
             "n": args.n,
@@ -238,7 +248,7 @@ def main() -> None:
         print(json.dumps(report))
         return
     rows = measure(args.quick)
-    print("# peak resident memory, one process per case (ru_maxrss)")
+    print("# peak resident memory, one process per case (VmHWM)")
     print(table(rows))
     if args.json:
         with open(args.json, "w") as f:

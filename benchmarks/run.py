@@ -12,7 +12,8 @@ Runs, in one process (memory cases in processes of their own):
 and writes, in `--out`: `results.json` (the machine, versions, date and commit, and every row),
 `results.md` (the same as markdown tables, with the peers' table of `peers.json` when
 `benchmarks/peers.py` has written one) and `throughput.png` (throughput against batch size,
-with the references). `--quick` is a smoke run with small sizes (minutes), not for quoting.
+with the references). `--quick` is a smoke run with small sizes (minutes), not for quoting;
+`--only-memory` reruns the memory cases into an existing `results.json`.
 """
 
 from __future__ import annotations
@@ -179,8 +180,18 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="small sizes: a smoke run")
     parser.add_argument("--skip-memory", action="store_true")
     parser.add_argument("--out", default=HERE, help="folder for results.json/.md and the plot")
+    parser.add_argument(
+        "--only-memory", action="store_true", help="rerun the memory cases into results.json"
+    )
     args = parser.parse_args()
     q = args.quick
+    if args.only_memory:
+        with open(os.path.join(args.out, "results.json")) as f:
+            results = json.load(f)
+        results["memory"] = memory.measure(q)
+        print(memory.table(results["memory"]), flush=True)
+        write(results, args.out)
+        return
     results = {"machine": machine_info(), "quick": q}
     results["counts"] = {"ik": ik_counts(ck.PAPER_ARM), "track_step": track_step_counts()}
     print("## analytic IK\n" + analytic_ik.HEADER, flush=True)
@@ -196,17 +207,23 @@ def main() -> None:
         print("## memory", flush=True)
         results["memory"] = memory.measure(q)
         print(memory.table(results["memory"]), flush=True)
-    results["peers"] = _peers(os.path.join(HERE, "peers.json"))
     results["headline"] = headline(results)
-    os.makedirs(args.out, exist_ok=True)
-    with open(os.path.join(args.out, "results.json"), "w") as f:
+    write(results, args.out)
+
+
+def write(results: dict, out: str) -> None:
+    """`results.json`, `results.md` (with the peers' table of `peers.json`, when there is one)
+    and `throughput.png` in `out`."""
+    results["peers"] = _peers(os.path.join(HERE, "peers.json"))
+    os.makedirs(out, exist_ok=True)
+    with open(os.path.join(out, "results.json"), "w") as f:
         json.dump(
             results, f, indent=2, default=lambda x: x.item() if hasattr(x, "item") else str(x)
         )
-    with open(os.path.join(args.out, "results.md"), "w") as f:
+    with open(os.path.join(out, "results.md"), "w") as f:
         f.write(markdown(results))
-    plot(results, os.path.join(args.out, "throughput.png"))
-    print(f"wrote results.json, results.md and throughput.png in {args.out}")
+    plot(results, os.path.join(out, "throughput.png"))
+    print(f"wrote results.json, results.md and throughput.png in {out}")
 
 
 if __name__ == "__main__":
