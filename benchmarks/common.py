@@ -12,6 +12,13 @@ import jax
 import numpy as np
 
 
+def random_q(robot, n: int, seed: int) -> np.ndarray:
+    """`(n, 7)` configurations (rad) drawn uniformly inside `robot`'s joint limits,
+    `numpy.random.default_rng(seed)`: the benchmarks' poses are their FK."""
+    rng = np.random.default_rng(seed)
+    return rng.uniform(np.asarray(robot.q_min), np.asarray(robot.q_max), (n, 7))
+
+
 def median_time(fn, *args, repeats: int) -> float:
     """Median wall time (s) of `fn(*args)` over `repeats` calls, each waited for."""
     times = []

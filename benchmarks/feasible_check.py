@@ -25,6 +25,7 @@ import numpy as np  # noqa: E402
 
 import cobot_ik as ck  # noqa: E402
 from cobot_ik.analytic import _ik_all  # noqa: E402
+from common import random_q  # noqa: E402
 
 ROBOTS = {"paper": ck.PAPER_ARM, "iiwa7": ck.IIWA7, "iiwa14": ck.IIWA14}
 STEP = 1e-9  # rad
@@ -118,9 +119,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=1)
     args = parser.parse_args()
     robot = ROBOTS[args.robot]
-    rng = np.random.default_rng(args.seed)
-    q = rng.uniform(np.asarray(robot.q_min), np.asarray(robot.q_max), (args.poses, 7))
-    T = ck.fk(robot, q)
+    T = ck.fk(robot, random_q(robot, args.poses, args.seed))
     iv = intervals(robot, T)
     start = time.perf_counter()
     mismatches = sampled_mismatches(robot, T, args.samples, iv, args.chunk, args.block, True)

@@ -134,9 +134,8 @@ def limit_kernel(
     its chain and on an input, so that none can be removed or shared, while the chains give
     the processor the independent work that a real computation has); the chains are summed, and
     the sum is written once and added to the inputs (taken cyclically) for the outputs."""
+    # Grouped by kind; dealing them round-robin onto the chains mixes the kinds in each.
     ops = [op for op in TRANSCENDENTAL for _ in range(counts.get(op, 0))]
-    # Interleave the kinds, as in a real computation.
-    ops = sorted(ops, key=lambda op: ops[: ops.index(op)].count(op) / max(ops.count(op), 1))
 
     def kernel(x: jax.Array) -> jax.Array:
         x = x.reshape(x.shape[0], -1)

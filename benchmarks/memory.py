@@ -26,6 +26,8 @@ import sys
 import tempfile
 import time
 
+from common import random_q
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 CHUNK = 65_536
 
@@ -41,14 +43,9 @@ def _setup():
     return jax, np, ck
 
 
-def _random_q(np, robot, n: int, seed: int):
-    rng = np.random.default_rng(seed)
-    return rng.uniform(np.asarray(robot.q_min), np.asarray(robot.q_max), (n, 7))
-
-
 def case_floor(n: int, workdir: str) -> dict:
-    jax, np, ck = _setup()
-    T = ck.fk(ck.IIWA14, _random_q(np, ck.IIWA14, 10, 0))
+    jax, _, ck = _setup()
+    T = ck.fk(ck.IIWA14, random_q(ck.IIWA14, 10, 0))
     jax.block_until_ready(ck.ik(ck.IIWA14, T, 0.0))
     return {"what": "the floor: Python, JAX and cobot-ik imported, ik on 10 poses"}
 
@@ -56,7 +53,7 @@ def case_floor(n: int, workdir: str) -> dict:
 def case_ik(n: int, workdir: str) -> dict:
     jax, np, ck = _setup()
     robot = ck.IIWA14
-    q = _random_q(np, robot, n, 0)
+    q = random_q(robot, n, 0)
     T = ck.fk(robot, q)
     sol = jax.block_until_ready(ck.ik(robot, T, ck.swivel_of(robot, q)))
     return {"what": f"ik, {n:,} poses in one call", "solved": int(np.sum(sol.ok))}
@@ -105,7 +102,7 @@ def case_write_poses(n: int, workdir: str) -> dict:
     out = np.lib.format.open_memmap(path + ".tmp", "w+", np.float64, (n, 4, 4))
     for start in range(0, n, CHUNK):
         stop = min(start + CHUNK, n)
-        out[start:stop] = ck.fk(ck.IIWA14, _random_q(np, ck.IIWA14, stop - start, start))
+        out[start:stop] = ck.fk(ck.IIWA14, random_q(ck.IIWA14, stop - start, start))
     out.flush()
     del out
     os.replace(path + ".tmp", path)

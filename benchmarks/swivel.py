@@ -29,16 +29,14 @@ import numpy as np  # noqa: E402
 import cobot_ik as ck  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
-from common import machine  # noqa: E402
+from common import machine, random_q  # noqa: E402
 from feasible_check import sampled_mismatches  # noqa: E402
 
 ROBOT = ck.IIWA14
 
 
 def poses(n: int, seed: int) -> jax.Array:
-    rng = np.random.default_rng(seed)
-    q = rng.uniform(np.asarray(ROBOT.q_min), np.asarray(ROBOT.q_max), (n, 7))
-    return ck.fk(ROBOT, q)
+    return ck.fk(ROBOT, random_q(ROBOT, n, seed))
 
 
 def timed(fn, repeats: int):

@@ -27,6 +27,8 @@ import sys
 
 import jax
 
+from .tracking import DEFAULT_GAIN
+
 ROBOT_NAMES = ("paper", "iiwa7", "iiwa14")
 
 
@@ -433,9 +435,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--gain",
         type=_finite("positive"),
-        default=400.0,
+        default=DEFAULT_GAIN,
         metavar="K",
-        help="K of eq. 18, 1/s (400)",
+        help=f"K of eq. 18, 1/s ({DEFAULT_GAIN:g})",
     )
     p.add_argument("--integrator", choices=("euler", "rk4"), default="euler")
     p.add_argument(

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import _checks, _math
 from . import _vec as v
-from .rotations import _euler_zyz_frame, _euler_zyz_frame_rate
+from .rotations import _euler_zyz_frame_rate
 
 __all__ = ["ArcPath", "LinePath", "SampledPath", "motion_law"]
 
@@ -45,13 +45,9 @@ def motion_law(t, duration, s_start=0.0, s_end=1.0) -> tuple[jax.Array, jax.Arra
     return s_start + (s_end - s_start) * shape, (s_end - s_start) * rate
 
 
-def _lerp(start: jax.Array, end: jax.Array, s) -> v.Vec:
-    """`start + s (end - start)` for `(..., 3)` fields and `s (...)`, as three arrays."""
-    return tuple(start[..., i] + s * (end[..., i] - start[..., i]) for i in range(3))
-
-
 def _lerp_rate(start: jax.Array, end: jax.Array, s, s_dot) -> tuple[v.Vec, v.Vec]:
-    """`_lerp(start, end, s)` and its rate `s_dot (end - start)`."""
+    """`start + s (end - start)` for `(..., 3)` fields and `s (...)`, as three arrays, and its
+    rate `s_dot (end - start)`."""
     delta = tuple(end[..., i] - start[..., i] for i in range(3))
     return tuple(start[..., i] + s * delta[i] for i in range(3)), tuple(s_dot * d for d in delta)
 
@@ -104,9 +100,7 @@ class LinePath(_Path):
         return v.pose_matrix(*self.frame(t))
 
     def frame(self, t) -> tuple[v.Frame, v.Vec]:
-        s, _ = motion_law(t, self.duration)
-        position = _lerp(self.p_start, self.p_end, s)
-        return _euler_zyz_frame(_lerp(self.euler_start, self.euler_end, s)), position
+        return self.frame_rate(t)[0]  # the rates are dropped unused (dead code under jit)
 
     def frame_rate(self, t):
         s, s_dot = motion_law(t, self.duration)
@@ -166,13 +160,7 @@ class ArcPath(_Path):
         return v.pose_matrix(*self.frame(t))
 
     def frame(self, t) -> tuple[v.Frame, v.Vec]:
-        center, radius, e1, e2, sweep = self.circle()
-        s, _ = motion_law(t, self.duration)
-        sin, cos = _math.sincos(s * sweep)
-        position = tuple(
-            center[..., i] + radius * (cos * e1[..., i] + sin * e2[..., i]) for i in range(3)
-        )
-        return _euler_zyz_frame(_lerp(self.euler_start, self.euler_end, s)), position
+        return self.frame_rate(t)[0]  # the rates are dropped unused (dead code under jit)
 
     def frame_rate(self, t):
         center, radius, e1, e2, sweep = self.circle()
