@@ -44,15 +44,19 @@ def _paper_chain(robot: Robot, theta, n: int) -> list[tuple[v.Frame, v.Vec]]:
 
     `theta`: DH angles, an array `(..., >= n)` or a sequence of `n` arrays.
     """
-    d = {0: robot.d1, 2: robot.d3, 4: robot.d5, 6: robot.d7}  # the nonzero d_i of Table 1
-    frame, origin = _IDENTITY, (0.0, 0.0, 0.0)
-    out = []
     angles = theta if isinstance(theta, list | tuple) else [theta[..., i] for i in range(n)]
+    return _chain_from(robot, _IDENTITY, (0.0, 0.0, 0.0), angles[:n], 0)
+
+
+def _chain_from(robot: Robot, frame: v.Frame, origin: v.Vec, angles, first: int) -> list:
+    """Frames `T_{first+1}^0 ..` of the paper's chain from `T_first^0 = (frame, origin)` and the
+    DH angles of joints `first + 1 ..` (a sequence of arrays)."""
+    d = {0: robot.d1, 2: robot.d3, 4: robot.d5, 6: robot.d7}  # the nonzero d_i of Table 1
+    out = []
     # Stored once: every later entry of the chain uses every earlier sine and cosine, and XLA's
     # CPU loops would recompute them for each (see `v.materialize`).
-    sines = v.materialize([_math.sincos(a) for a in angles[:n]])
-    for i in range(n):
-        s, c = sines[i]
+    sines = v.materialize([_math.sincos(a) for a in angles])
+    for i, (s, c) in enumerate(sines, start=first):
         if i in d:  # eq. 1: the translation d_i runs along the previous z axis
             origin = v.add(origin, v.scale(d[i], frame[2]))
         frame = v.dh_step(frame, c, s, _SIN_ALPHA[i]) if i < 6 else v.rz_step(frame, c, s)

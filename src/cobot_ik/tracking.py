@@ -27,7 +27,7 @@ import numpy as np
 from . import _checks, _math
 from . import _vec as v
 from .analytic import _remove_base_tool, _wrist_sines, ik
-from .kinematics import _paper_chain
+from .kinematics import _chain_from, _paper_chain
 from .robot import Robot
 from .rotations import _frame_angle
 
@@ -101,10 +101,10 @@ def _wrist_of_flange(robot: Robot, rot7: v.Frame, p7: v.Vec) -> v.Vec:
     return v.sub(p7, v.scale(robot.d7, rot7[2]))
 
 
-def _dh_list(robot: Robot, q: tuple) -> list:
-    """The paper's DH angles `sign * q + offset` of the first `len(q)` joints, one array each
-    (struct of arrays: no stacking in the step)."""
-    return [robot.sign[..., i] * a + robot.offset[..., i] for i, a in enumerate(q)]
+def _dh_list(robot: Robot, q: tuple, first: int = 0) -> list:
+    """The paper's DH angles `sign * q + offset` of joints `first + 1 .. first + len(q)`, one
+    array each (struct of arrays: no stacking in the step)."""
+    return [robot.sign[..., i] * a + robot.offset[..., i] for i, a in enumerate(q, start=first)]
 
 
 def _wrist_jacobian_soa(robot: Robot, qp: tuple) -> tuple:
@@ -113,14 +113,36 @@ def _wrist_jacobian_soa(robot: Robot, qp: tuple) -> tuple:
     Column k of J5 is `sign_k z_{k-1} × (r5 - O_{k-1})` (revolute joints), equal to
     `jax.jacfwd` of `wrist_center` (tested).
     """
+    arm = _upper_arm(robot, qp)
+    return arm.r5, arm.cols, arm.frame4
+
+
+class _UpperArm(NamedTuple):
+    """What one step needs of joints 1-4 (paper frame): the wrist centre, J5's columns, frame 4
+    (columns and origin) and the signed joint axes `sign_k z_{k-1}`, whose combination
+    `ω4 = Σ_k sign_k z_{k-1} q̇_k` is the angular velocity of frame 4."""
+
+    r5: v.Vec
+    cols: tuple
+    frame4: v.Frame
+    o4: v.Vec
+    axes: tuple
+
+
+def _upper_arm(robot: Robot, qp: tuple) -> _UpperArm:
     chain = _paper_chain(robot, _dh_list(robot, qp), 4)
     frame4, o4 = chain[3]
     r5 = v.add(o4, v.scale(robot.d5, frame4[2]))
     axes = [((0.0, 0.0, 1.0), (0.0, 0.0, 0.0))] + [(f[2], o) for f, o in chain[:3]]
-    cols = tuple(
-        v.scale(robot.sign[..., k], v.cross(z, v.sub(r5, o))) for k, (z, o) in enumerate(axes)
-    )
-    return v.materialize((r5, cols, frame4))
+    signed = tuple(v.scale(robot.sign[..., k], z) for k, (z, _) in enumerate(axes))
+    cols = tuple(v.cross(z, v.sub(r5, o)) for z, (_, o) in zip(signed, axes, strict=True))
+    return _UpperArm(*v.materialize((r5, cols, frame4, o4, signed)))
+
+
+def _frame_rate(axes: tuple, qp_rate: tuple, frame: v.Frame) -> v.Frame:
+    """Ṙ = [ω]x R for the frame moved by the joints with `axes` at the rates `qp_rate`."""
+    omega = functools.reduce(v.add, (v.scale(r, z) for z, r in zip(axes, qp_rate, strict=True)))
+    return tuple(v.cross(omega, c) for c in frame)
 
 
 def _cofactors(a: tuple) -> tuple:
@@ -249,10 +271,10 @@ class ManipulabilityIncrease:
         return self.gain * jnp.stack(grad, axis=-1)
 
 
-def _tool_errors(robot: Robot, q: tuple, rot7: v.Frame, p7: v.Vec):
-    """Position (m) and geodesic rotation (rad) error of the tool at joint angles `q` (7
-    arrays) against the desired flange pose (paper frame; the base keeps lengths and angles)."""
-    frame, origin = _paper_chain(robot, _dh_list(robot, q), 7)[-1]
+def _tool_errors(robot: Robot, frame: v.Frame, origin: v.Vec, rot7: v.Frame, p7: v.Vec):
+    """Position (m) and geodesic rotation (rad) error of the tool on the reached flange frame
+    `(frame, origin)` against the desired flange pose (paper frame; the base keeps lengths and
+    angles)."""
     p_tool = v.unstack(robot.tool[..., :3, 3])
     gap = v.sub(v.add(v.sub(origin, p7), v.frame_vec(frame, p_tool)), v.frame_vec(rot7, p_tool))
     return jnp.sqrt(v.dot(gap, gap)), _frame_angle(frame, rot7)
@@ -405,7 +427,8 @@ def _track_full(robot, path, q0, dt, steps, gain, eps0, w0, integrator):
         rot7, p7 = want[0], want[1]
         r5, _, _ = _wrist_jacobian_soa(robot, q[:4])
         gap5 = v.sub(_wrist_of_flange(robot, rot7, p7), r5)
-        out = (q, qd, jnp.sqrt(v.dot(gap5, gap5)), *_tool_errors(robot, q, rot7, p7), w, k)
+        flange = _paper_chain(robot, _dh_list(robot, q), 7)[-1]
+        out = (q, qd, jnp.sqrt(v.dot(gap5, gap5)), *_tool_errors(robot, *flange, rot7, p7), w, k)
         q_next = _rk4_or_euler(lambda q, t: rate(q, t)[0], q, t, dt, integrator, qd)
         return q_next, out
 
@@ -426,7 +449,8 @@ def _track(robot, path, q0, dt, steps, gain, eps0, w0, null_space, integrator):
             (rot7, p7), (rot7_dot, p7_dot) = _desired(robot, path, t)
             r5_d = _wrist_of_flange(robot, rot7, p7)
             r5_d_rate = _wrist_of_flange(robot, rot7_dot, p7_dot)
-        r5, cols, _ = _wrist_jacobian_soa(robot, qp)
+        arm = _upper_arm(robot, qp)
+        r5, cols = arm.r5, arm.cols
         w = v.safe_sqrt(_det3(_gram(cols)))
         k = _damping(w, eps0, w0)
         e = v.sub(r5_d, r5)
@@ -438,10 +462,6 @@ def _track(robot, path, q0, dt, steps, gain, eps0, w0, null_space, integrator):
         qp_rate = _dls_rate(cols, target, k, z0)
         return v.materialize((qp_rate, (jnp.sqrt(v.dot(e, e)), w, k)))
 
-    def wrist_of(qp, rot7, previous):
-        _, _, frame4 = _wrist_jacobian_soa(robot, qp)
-        return _wrist_angles(robot, frame4, rot7, previous, tiny)
-
     def step(carry, t):
         qp, previous = carry
         (rot7, p7), (rot7_dot, p7_dot) = _desired(robot, path, t)
@@ -449,15 +469,21 @@ def _track(robot, path, q0, dt, steps, gain, eps0, w0, null_space, integrator):
         r5_d = _wrist_of_flange(robot, rot7, p7)
         r5_d_rate = _wrist_of_flange(robot, rot7_dot, p7_dot)
         qp_rate, (wrist_error, w, k) = rate(qp, previous, t, r5_d, r5_d_rate)
+        # The wrist solve and its rate along (Ṙ_4, Ṙ_d), Ṙ_4 = [ω4]x R_4 in closed form.
+        arm = _upper_arm(robot, qp)
         wrist, wrist_rate = jax.jvp(
-            lambda qp, rot7: wrist_of(qp, rot7, previous), (qp, rot7), (qp_rate, rot7_dot)
+            lambda frame4, rot7: _wrist_angles(robot, frame4, rot7, previous, tiny),
+            (arm.frame4, rot7),
+            (_frame_rate(arm.axes, qp_rate, arm.frame4), rot7_dot),
         )
         wrist, wrist_rate = v.materialize((wrist, wrist_rate))
+        # The reached flange: frames 5-7 continue this step's frame 4.
+        flange = _chain_from(robot, arm.frame4, arm.o4, _dh_list(robot, wrist, 4), 4)[-1]
         out = (
             qp + wrist,
             qp_rate + wrist_rate,
             wrist_error,
-            *_tool_errors(robot, qp + wrist, rot7, p7),
+            *_tool_errors(robot, *flange, rot7, p7),
             w,
             k,
         )
