@@ -31,8 +31,8 @@ def _assert_same(a, b) -> None:
 
 def test_ik_equals_the_plain_call():
     # 10 poses in chunks of 4: 4 + 4 + 2 (padded to 4 by repeating the last pose); per-pose
-    # swivel angles and branches. Bit for bit the plain calls on the chunks; the plain call on
-    # all 10 to rounding (XLA's code, and so its last bit, depends on the batch length).
+    # swivel angles and branches. Bit for bit the plain calls on the chunks and the plain call
+    # on all 10 (the batches are lane-aligned, see `cobot_ik._chunk`).
     T = _poses(10)
     rng = np.random.default_rng(1)
     swivel, branch = rng.uniform(-np.pi, np.pi, 10), rng.integers(0, 8, 10).astype(np.int32)
@@ -44,10 +44,7 @@ def test_ik_equals_the_plain_call():
     plain = [ck.ik(ROBOT, *args) for args in pieces]
     plain.append(jax.tree.map(lambda x: x[:2], ck.ik(ROBOT, pad(T), pad(swivel), pad(branch))))
     _assert_same(chunked, jax.tree.map(lambda *xs: np.concatenate(xs), *plain))
-    whole = ck.ik(ROBOT, T, swivel, branch)
-    np.testing.assert_allclose(chunked.q, whole.q, rtol=0, atol=1e-15)
-    np.testing.assert_array_equal(chunked.ok, whole.ok)
-    np.testing.assert_array_equal(chunked.status, whole.status)
+    _assert_same(chunked, ck.ik(ROBOT, T, swivel, branch))
 
 
 def test_solve_equals_the_plain_call():

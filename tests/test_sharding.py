@@ -1,7 +1,7 @@
-"""Sharded and chunked batches of ik, track and optimize_swivel (float64). Chunks are bit for bit
-the plain calls on the chunks; sharded results and chunks equal one plain call on the whole
-batch to rounding: XLA's CPU code, and so the last bit, depends on the shapes it compiles for
-(`test_the_last_bit_depends_on_the_batch_length`).
+"""Sharded and chunked batches of ik, track and optimize_swivel (float64) are bit for bit the plain
+call on the whole batch: the entry points pad their batches to whole vector-loop iterations
+(`cobot_ik._chunk`), so that a pose's result does not depend on the length of the batch it is
+solved in (`test_a_result_is_the_same_in_a_batch_of_any_length`).
 
 The sharded part runs in a subprocess with two CPU devices
 (`XLA_FLAGS=--xla_force_host_platform_device_count=2`): the device count is fixed when JAX
@@ -42,10 +42,6 @@ SHARDED = textwrap.dedent(
             assert x.shape == y.shape and np.array_equal(x, y), what
         print("equal:", what)
 
-    def close(a, b, what, atol=1e-14):
-        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
-            np.testing.assert_allclose(x, y, rtol=0, atol=atol, err_msg=what)
-
     def spread(out, what):
         devices = {d for x in jax.tree.leaves(out) for d in x.sharding.device_set}
         assert len(devices) == 2, (what, devices)
@@ -61,18 +57,11 @@ SHARDED = textwrap.dedent(
         plain = fn(*args)
         shapes = [[np.shape(x) for x in jax.tree.leaves(r)] for r in (out, plain)]
         assert shapes[0] == shapes[1], (what, shapes)
-        if what == "optimize_swivel":
-            # equal values; the flat minima's θ moves with the last bits of the objective
-            close(out.value, plain.value, what, 1e-14)
-            close((out.swivel, out.q), (plain.swivel, plain.q), what, 1e-7)
-            same((out.ok, out.status), (plain.ok, plain.status), what + " ok, status")
-        else:  # track: 100 steps carry each step's last-bit differences along
-            close(out, plain, what, 1e-14 if what == "ik" else 1e-12)
-        print("close:", what)
+        same(out, plain, what)
     # jit over inputs placed by shard_batch partitions the plain call itself
     placed = jax.jit(lambda T, s: ck.ik(robot, T, s))(*shard_batch((T[:12], swivel[:12])))
     spread(placed, "ik on shard_batch inputs")
-    close(placed, ck.ik(robot, T[:12], swivel[:12]), "ik on shard_batch inputs")
+    same(placed, ck.ik(robot, T[:12], swivel[:12]), "ik on shard_batch inputs")
     try:
         sharded(lambda p: ck.track(robot, p, steps=11))(paths)  # t has no batch axis
     except ValueError as err:
@@ -90,8 +79,8 @@ def test_sharded_over_two_devices_equals_the_plain_call(tmp_path):
         [sys.executable, "-c", SHARDED], env=env, capture_output=True, text=True, timeout=900
     )
     assert res.returncode == 0, res.stderr[-3000:]
-    for what in ("ik", "track", "optimize_swivel"):
-        assert f"close: {what}\n" in res.stdout
+    for what in ("ik", "track", "optimize_swivel", "ik on shard_batch inputs"):
+        assert f"equal: {what}\n" in res.stdout
 
 
 def test_chunked_track_and_optimize_swivel_equal_the_plain_call():
@@ -111,20 +100,27 @@ def test_chunked_track_and_optimize_swivel_equal_the_plain_call():
     for k, c in enumerate(chunked):
         a, b, last = (np.asarray(p[k]) for p in pieces)
         np.testing.assert_array_equal(c, np.concatenate([a, b, last[:1]]))
-        # 100 steps of integration carry the last-bit differences of each step along
-        np.testing.assert_allclose(c, whole[k], rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(c, whole[k])
 
 
-def test_the_last_bit_depends_on_the_batch_length():
-    """Why the comparisons with one plain call on the whole batch allow rounding: the same
-    poses solved in batches of different lengths differ in the last bits on some elements."""
+def test_a_result_is_the_same_in_a_batch_of_any_length():
+    """What makes the chunked and sharded runs exact: a pose (or path) solved alone, or in
+    batches of other lengths and at other places, gives the same bits as in one batch of 64.
+    (Without the lane alignment of `cobot_ik._chunk`, batches of 1, 3, 5, 7 or 13 poses
+    differed from the batch of 64 by up to 8e-16 in ik.)"""
     robot = ck.IIWA14
     q = random_q(robot, 64, seed=0)
     T, swivel = np.asarray(ck.fk(robot, q)), np.asarray(ck.swivel_of(robot, q))
-    full = np.asarray(ck.ik(robot, T, swivel).q)
-    worst = 0.0
-    for n in (1, 3, 5, 7, 13, 32):
-        part = np.asarray(ck.ik(robot, T[:n], swivel[:n]).q)
-        worst = max(worst, float(np.abs(part - full[:n]).max()))
-        np.testing.assert_allclose(part, full[:n], rtol=0, atol=1e-14)
-    assert worst < 1e-14
+    paths = ck.paper.curvilinear(robot).perturbed(64).path
+    cases = {
+        "ik": lambda i: ck.ik(robot, T[i], swivel[i]),
+        "ik_all": lambda i: ck.ik_all(robot, T[i], swivel[i]),
+        "optimize_swivel": lambda i: ck.optimize_swivel(robot, T[i]),
+        "track": lambda i: ck.track(robot, jax.tree.map(lambda x: x[i], paths), steps=31)[1:],
+    }
+    for what, fn in cases.items():
+        whole = jax.tree.map(np.asarray, fn(slice(None)))
+        for index in (5, slice(0, 1), slice(3, 6), slice(20, 33), slice(1, 64)):
+            part = fn(index)
+            for x, y in zip(jax.tree.leaves(part), jax.tree.leaves(whole), strict=True):
+                np.testing.assert_array_equal(x, y[index], err_msg=f"{what} at {index}")

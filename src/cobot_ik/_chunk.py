@@ -1,4 +1,4 @@
-"""Cache-sized chunks inside one jitted computation.
+"""Cache-sized chunks inside one jitted computation, and batches aligned to XLA's vector loops.
 
 The elementwise solvers materialise a few dozen intermediate arrays (see `_vec.materialize`).
 For a large batch those arrays leave the 2 MB L2 cache and every stage becomes a trip to
@@ -7,6 +7,16 @@ cache (1.6x faster at 10^6 poses on the development machine). The loop reads eac
 `dynamic_slice` and writes it with `dynamic_update_slice`; the last chunk is shifted back to end
 at the last element, so it overlaps its predecessor instead of needing padding (the overlap is
 computed twice and written with the same values).
+
+Lane alignment: XLA's CPU loops handle several elements per iteration (float64: 4 per AVX2
+register, two registers per iteration) and the leftover elements at the end of a loop in other
+code (scalar or narrower), which rounds some results differently in the last bit. So the same
+pose solved in batches of different lengths could differ by 2e-16. The batched entry points
+therefore flatten their batch and pad it, repeating the last element, to a multiple of
+`lanes(dtype)` before computing: every element then goes through the same vector code, and a
+result is bit for bit the same whatever the length of the batch it was solved in, which is what
+makes chunked and sharded runs equal the plain call exactly (tested on the development machine;
+another CPU or XLA version may vectorise differently).
 """
 
 from __future__ import annotations
@@ -18,6 +28,55 @@ import jax
 import jax.numpy as jnp
 
 CHUNK = 32_768
+
+
+LANES = 16
+"""Batches are padded to a multiple of this. Measured on the development machine (AVX2):
+float64 ik and track need 8, optimize_swivel (whose `(batch, restarts)` arrays XLA loops over
+differently) 16; float32 ik and track 16."""
+
+
+def lanes(dtype) -> int:
+    """Elements per vector-loop iteration to align batches of `dtype` to (`LANES`)."""
+    del dtype
+    return LANES
+
+
+def aligned_length(n: int, dtype) -> int:
+    """`n` rounded up to a multiple of `lanes(dtype)` (0 stays 0)."""
+    k = lanes(dtype)
+    return -(-n // k) * k
+
+
+def flatten_pad(x, batch: tuple, core_ndim: int, m: int, keep_unbatched: bool = False):
+    """`x` (batch axes broadcastable to `batch`, then `core_ndim` core axes) as `(m, *core)`:
+    broadcast, flattened, and padded by repeating the last element. With `keep_unbatched`, an
+    `x` without batch axes is returned as it is (it broadcasts)."""
+    x = jnp.asarray(x)
+    if keep_unbatched and x.ndim == core_ndim:
+        return x
+    core = x.shape[x.ndim - core_ndim :]
+    n = math.prod(batch)
+    x = jnp.broadcast_to(x, (*batch, *core)).reshape((n, *core))
+    if m == n:
+        return x
+    return jnp.concatenate([x, jnp.broadcast_to(x[-1:], (m - n, *core))])
+
+
+def unflatten(x, batch: tuple):
+    """Inverse of `flatten_pad` on an output `(m, ...)`: `(*batch, ...)`."""
+    return x[: math.prod(batch)].reshape((*batch, *x.shape[1:]))
+
+
+def aligned_call(fn: Callable, args: tuple, core_ndims: tuple[int, ...]):
+    """`fn(*args)` on the broadcast batch of `args` flattened and padded to a multiple of
+    `lanes` (see the module doc); arguments as for `map_in_chunks`."""
+    batch = jnp.broadcast_shapes(
+        *(a.shape[: a.ndim - k] for a, k in zip(args, core_ndims, strict=True))
+    )
+    m = aligned_length(math.prod(batch), jnp.result_type(*args))
+    flat = [flatten_pad(a, batch, k, m) for a, k in zip(args, core_ndims, strict=True)]
+    return jax.tree.map(lambda o: unflatten(o, batch), fn(*flat))
 
 
 def map_in_chunks(fn: Callable, args: tuple, core_ndims: tuple[int, ...], chunk: int | None = None):
@@ -37,7 +96,7 @@ def map_in_chunks(fn: Callable, args: tuple, core_ndims: tuple[int, ...], chunk:
     batch = jnp.broadcast_shapes(*batch_shapes)
     n = math.prod(batch)
     if n <= 2 * chunk:
-        return fn(*args)
+        return aligned_call(fn, args, core_ndims)
 
     flat = []
     for a, k, shape in zip(args, core_ndims, batch_shapes, strict=True):

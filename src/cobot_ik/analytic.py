@@ -31,9 +31,9 @@ import numpy as np
 
 from . import _checks, _math
 from . import _vec as v
-from ._chunk import map_in_chunks
+from ._chunk import aligned_call, map_in_chunks
 from .kinematics import _paper_chain, dh_angles
-from .robot import Robot
+from .robot import Robot, batch_shape
 from .status import FAILURE, IKSolution, Status
 
 __all__ = ["branch_of", "ik", "ik_all", "swivel_of"]
@@ -297,13 +297,18 @@ def _ik_eight_branches(robot: Robot, T, swivel) -> IKSolution:
 @jax.jit
 def _ik(robot: Robot, T: jax.Array, swivel: jax.Array, branch: jax.Array) -> IKSolution:
     fn = functools.partial(_ik_one_branch, robot)
+    if batch_shape(robot):  # a batch of robots (not through vmap): as it is
+        return fn(T, swivel, branch)
     return map_in_chunks(fn, (T, swivel, branch), (2, 0, 0))
 
 
 @jax.jit
 def _ik_all(robot: Robot, T: jax.Array, swivel: jax.Array) -> IKSolution:
     # Not chunked: bound by writing the (..., 8, 7) output, chunks gained nothing here.
-    return _ik_eight_branches(robot, T, swivel)
+    fn = functools.partial(_ik_eight_branches, robot)
+    if batch_shape(robot):
+        return fn(T, swivel)
+    return aligned_call(fn, (T, swivel), (2, 0))
 
 
 def _pose_and_swivel(T, swivel):

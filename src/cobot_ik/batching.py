@@ -306,14 +306,11 @@ def sharded(fn: Callable, mesh: Mesh | None = None) -> Callable:
     """`fn` split over the devices of `mesh` along the leading (batch) axis of its arguments.
 
     Every device runs `fn` on its own slice of the batch (`jax.shard_map`); nothing is
-    communicated between devices. The results equal one plain call on the whole batch to
-    rounding, not bit for bit: XLA's CPU code for an elementwise computation depends on the
-    shapes it is compiled for, so a few elements differ in the last bit or two (`ik`: up to
-    8e-16 rad in float64; `track`: 1e-13 after the differences of 100 steps add up;
-    `optimize_swivel`: the objective to 1e-16, while θ at a flat minimum moves by up to
-    1e-8 rad, where F' is rounding noise). `solve_in_chunks` is bit for bit the plain call on
-    each chunk. (`jit` of a plain call over inputs placed by `shard_batch` works as well and
-    lets XLA partition it; the same caveat holds.)
+    communicated between devices. For `ik`, `ik_all`, `track` and `optimize_swivel` the results
+    equal one plain call on the whole batch bit for bit (float64, tested on two CPU devices):
+    these pad their batches to whole vector-loop iterations (`cobot_ik._chunk`), so that a
+    result does not depend on the length of the batch it is computed in. (`jit` of a plain call
+    over inputs placed by `shard_batch` works as well and lets XLA partition it.)
 
         solve = sharded(lambda T: ck.solve(robot, T))        # T (N, 4, 4), any N
         tracked = sharded(lambda path: ck.track(robot, path, steps=3001))  # a batch of paths

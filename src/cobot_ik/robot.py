@@ -98,6 +98,14 @@ class Robot:
         return dataclasses.replace(self, **changes)
 
 
+def batch_shape(robot: Robot) -> tuple[int, ...]:
+    """The broadcast leading batch axes of the robot's leaves (`()` for one robot)."""
+    shapes = [np.shape(getattr(robot, f)) for f in _ARRAY_FIELDS]
+    return np.broadcast_shapes(
+        *(s[: len(s) - len(_SHAPES[f])] for f, s in zip(_ARRAY_FIELDS, shapes, strict=True))
+    )
+
+
 def _is_numeric(value) -> bool:
     if isinstance(value, jax.core.Tracer):
         return False

@@ -30,6 +30,7 @@ closed-form root, see `feasible`). Both are exact at an exact optimum.
 from __future__ import annotations
 
 import functools
+import math
 from typing import NamedTuple
 
 import jax
@@ -38,10 +39,11 @@ import numpy as np
 import optax
 
 from . import _checks
+from ._chunk import aligned_length, flatten_pad, unflatten
 from .analytic import _ik_one_branch
 from .feasible import SwivelIntervals, _feasible, _near_singular_swivels
 from .objectives import limit_cost
-from .robot import Robot
+from .robot import Robot, batch_shape
 from .status import Status
 
 __all__ = [
@@ -400,7 +402,28 @@ def optimize_swivel(
     branch = jnp.broadcast_to(branch, jnp.broadcast_shapes(branch.shape, T.shape[:-2]))
     T = jnp.broadcast_to(T, (*branch.shape, 4, 4))
     dynamic, key = _split(objective)
-    return _optimize_jit(robot, T, branch, dynamic, key, restarts, steps, grid, optimizer)
+
+    def run(T, branch):
+        return _optimize_jit(robot, T, branch, dynamic, key, restarts, steps, grid, optimizer)
+
+    # Lane-aligned (`_chunk`), so that a pose's optimum is bit for bit the same in a batch of
+    # any length, unless the robot or the objective's numbers carry the batch axes.
+    batch = branch.shape
+    m = aligned_length(math.prod(batch), T.dtype)
+    padded = flatten_pad(T, batch, 2, m), flatten_pad(branch, batch, 0, m)
+    if batch_shape(robot) or not _broadcasts(run, *padded):
+        return run(T, branch)
+    return jax.tree.map(lambda x: unflatten(x, batch), run(*padded))
+
+
+def _broadcasts(fn, *args) -> bool:
+    """Whether `fn(*args)` traces (an objective with per-pose numbers does not on a padded
+    batch). Cached with the compiled function: the call that follows does not trace again."""
+    try:
+        jax.eval_shape(fn, *args)
+    except (TypeError, ValueError):
+        return False
+    return True
 
 
 def solve(

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -26,10 +27,12 @@ import numpy as np
 
 from . import _checks, _math
 from . import _vec as v
+from ._chunk import aligned_length, flatten_pad, unflatten
 from .analytic import _remove_base_tool, _wrist_sines, ik
 from .kinematics import _chain_from, _paper_chain
-from .robot import Robot
+from .robot import Robot, batch_shape
 from .rotations import _frame_angle
+from .trajectory import _Path
 
 __all__ = [
     "DEFAULT_EPS0",
@@ -345,16 +348,75 @@ def track(
         if not _checks.is_concrete(path.duration):
             raise ValueError("path.duration is traced: give the number of steps as `steps=`.")
         steps = round(float(np.max(np.asarray(path.duration))) / dt) + 1
-    T_start = path.pose(jnp.asarray(0.0, jnp.result_type(*jax.tree.leaves(path))))
+    zero = jnp.asarray(0.0, jnp.result_type(*jax.tree.leaves(path)))
+    T_start = jax.eval_shape(path.pose, zero)
     dtype = T_start.dtype
+    if q0 is not None:
+        q0 = _checks.joints(q0, "q0", dtype=dtype)
+    else:
+        _checks.branch(branch)
+    # The library's paths run lane-aligned (`_chunk`): each path's result is then bit for bit
+    # the same in a batch of any length, which makes chunked and sharded runs exact.
+    aligned = isinstance(path, _Path) and not batch_shape(robot)
+    # A concrete robot is compiled in as constants, whether `track` is called as it is or
+    # under an outer `jit` that closes over the robot: the same program either way (and XLA
+    # folds the identity base and tool, unit signs and zero offsets away).
+    concrete = _checks.is_concrete(robot)
+    settings = (dt, steps, null_space, integrator, method, aligned)
+    return _track_call(
+        None if concrete else robot,
+        _Constant(robot) if concrete else None,
+        (path, q0, swivel, branch, gain, eps0, w0),
+        settings,
+    )
+
+
+class _Constant:
+    """A robot with concrete numbers as a static (hashable) argument of a jitted function."""
+
+    def __init__(self, robot: Robot):
+        self.robot = robot
+        leaves = [np.asarray(x) for x in jax.tree.leaves(robot)]
+        self._key = (robot.name, tuple((x.dtype.str, x.shape, x.tobytes()) for x in leaves))
+
+    def __hash__(self) -> int:
+        return hash(self._key)
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, _Constant) and self._key == other._key
+
+
+@functools.partial(jax.jit, static_argnums=(1, 3))
+def _track_call(robot, constant, inputs, settings):
+    """The whole of `track` after its checks, one program: the plain call then compiles the
+    same code as a call under an outer `jit` (`sharded`, `solve_in_chunks`). The barrier keeps
+    XLA from folding the other numbers, which an outer `jit` may see as constants, into
+    differently rounded code."""
+    dt, steps, null_space, integrator, method, aligned = settings
+    path, q0, swivel, branch, gain, eps0, w0 = jax.lax.optimization_barrier(inputs)
+    if constant is not None:
+        robot = constant.robot
+    zero = jnp.asarray(0.0, jnp.result_type(*jax.tree.leaves(path)))
+    batch = jax.eval_shape(path.pose, zero).shape[:-2]
+    starts = (q0.shape[:-1],) if q0 is not None else (jnp.shape(swivel), jnp.shape(branch))
+    batch = jnp.broadcast_shapes(batch, *starts)
+    if aligned:  # (stored before the loop, not re-read through the padding at every step)
+        m = aligned_length(math.prod(batch), zero.dtype)
+        pad = functools.partial(flatten_pad, batch=batch, m=m, keep_unbatched=True)
+        path = v.materialize(path._flatten_pad(batch, m))
+        if q0 is not None:
+            q0 = v.materialize(pad(q0, core_ndim=1))
+        swivel, branch = pad(swivel, core_ndim=0), pad(branch, core_ndim=0)
     if q0 is None:
-        q0 = ik(robot, T_start, swivel, branch).q
-    q0 = _checks.joints(q0, "q0", dtype=dtype)
-    batch = jnp.broadcast_shapes(q0.shape[:-1], T_start.shape[:-2])
-    q0 = jnp.broadcast_to(q0, (*batch, 7))
+        q0 = ik(robot, path.pose(zero), swivel, branch).q
+    q0 = jnp.broadcast_to(q0, ((m,) if aligned else batch) + (7,))
     if method == "full":
-        return _track_full(robot, path, q0, dt, steps, gain, eps0, w0, integrator)
-    return _track(robot, path, q0, dt, steps, gain, eps0, w0, null_space, integrator)
+        result = _track_full(robot, path, q0, dt, steps, gain, eps0, w0, integrator)
+    else:
+        result = _track(robot, path, q0, dt, steps, gain, eps0, w0, null_space, integrator)
+    if not aligned:
+        return result
+    return TrackResult(result.t, *(unflatten(x, batch) for x in result[1:]))
 
 
 def _rk4_or_euler(rate, state, t, dt, integrator, first_rate):

@@ -8,6 +8,7 @@ with a method `pose(t) -> (..., 4, 4)`, the desired tool pose in the world frame
 from __future__ import annotations
 
 import dataclasses
+from typing import ClassVar
 
 import jax
 import jax.numpy as jnp
@@ -16,6 +17,7 @@ import numpy as np
 
 from . import _checks, _math
 from . import _vec as v
+from ._chunk import flatten_pad
 from .rotations import _euler_zyz_frame_rate
 
 __all__ = ["ArcPath", "LinePath", "SampledPath", "motion_law"]
@@ -61,9 +63,24 @@ def _pose(rotation: jax.Array, position: jax.Array) -> jax.Array:
 
 
 class _Path:
+    _CORE_NDIMS: ClassVar[dict[str, int]]  # each field's number of trailing (non-batch) axes
+
     def replace(self, **changes):
         """A copy with some fields changed."""
         return dataclasses.replace(self, **changes)
+
+    def _flatten_pad(self, batch: tuple, m: int):
+        """The path(s) broadcast to `batch`, flattened and padded to `m` paths by repeating the
+        last (`_chunk.flatten_pad`), so that every path is evaluated by the same vector code.
+        Sample arrays (two core axes) without batch axes stay shared: broadcasting them
+        could take gigabytes."""
+        return dataclasses.replace(
+            self,
+            **{
+                f: flatten_pad(getattr(self, f), batch, k, m, keep_unbatched=k >= 2)
+                for f, k in self._CORE_NDIMS.items()
+            },
+        )
 
     def frame(self, t) -> tuple[v.Frame, v.Vec]:
         """The pose of `pose(t)` as struct of arrays: (rotation columns, position), each
@@ -94,6 +111,13 @@ class LinePath(_Path):
     euler_start: jax.Array
     euler_end: jax.Array
     duration: jax.Array
+    _CORE_NDIMS: ClassVar[dict[str, int]] = {
+        "p_start": 1,
+        "p_end": 1,
+        "euler_start": 1,
+        "euler_end": 1,
+        "duration": 0,
+    }
 
     def pose(self, t) -> jax.Array:
         """Desired tool pose at time `t` (s): `(..., 4, 4)`."""
@@ -129,6 +153,14 @@ class ArcPath(_Path):
     euler_start: jax.Array
     euler_end: jax.Array
     duration: jax.Array
+    _CORE_NDIMS: ClassVar[dict[str, int]] = {
+        "p_start": 1,
+        "p_via": 1,
+        "p_end": 1,
+        "euler_start": 1,
+        "euler_end": 1,
+        "duration": 0,
+    }
 
     def circle(self) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array, jax.Array]:
         """`(center (..., 3), radius (...), e1, e2 (..., 3), sweep (...))`: the arc is
@@ -228,6 +260,14 @@ class SampledPath(_Path):
     position_curvature: jax.Array
     quaternion_curvature: jax.Array
     duration: jax.Array
+    _CORE_NDIMS: ClassVar[dict[str, int]] = {
+        "times": 1,
+        "positions": 2,
+        "quaternions": 2,
+        "position_curvature": 2,
+        "quaternion_curvature": 2,
+        "duration": 0,
+    }
 
     @classmethod
     def from_poses(cls, times, poses) -> SampledPath:
