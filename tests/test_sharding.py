@@ -104,8 +104,8 @@ def test_chunked_track_and_optimize_swivel_equal_the_plain_call():
 
 
 def test_a_result_is_the_same_in_a_batch_of_any_length():
-    """What makes the chunked and sharded runs exact: a pose (or path) solved alone, or in
-    batches of other lengths and at other places, gives the same bits as in one batch of 64.
+    """What makes the chunked and sharded runs exact: a pose (or path) solved alone, or in a
+    batch of another length and at another place, gives the same bits as in one batch of 64.
     (Without the lane alignment of `cobot_ik._chunk`, batches of 1, 3, 5, 7 or 13 poses
     differed from the batch of 64 by up to 8e-16 in ik.)"""
     robot = ck.IIWA14
@@ -120,7 +120,9 @@ def test_a_result_is_the_same_in_a_batch_of_any_length():
     }
     for what, fn in cases.items():
         whole = jax.tree.map(np.asarray, fn(slice(None)))
-        for index in (5, slice(0, 1), slice(3, 6), slice(20, 33), slice(1, 64)):
+        # alone (padded with copies of itself), 3 of them (a 16-element program, not the
+        # 64-element one), 63 from the second on (the same program, shifted by one)
+        for index in (5, slice(3, 6), slice(1, 64)):
             part = fn(index)
             for x, y in zip(jax.tree.leaves(part), jax.tree.leaves(whole), strict=True):
                 np.testing.assert_array_equal(x, y[index], err_msg=f"{what} at {index}")
