@@ -104,10 +104,11 @@ def test_chunked_track_and_optimize_swivel_equal_the_plain_call():
 
 
 def test_a_result_is_the_same_in_a_batch_of_any_length():
-    """What makes the chunked and sharded runs exact: a pose (or path) solved alone, or in a
-    batch of another length and at another place, gives the same bits as in one batch of 64.
-    (Without the lane alignment of `cobot_ik._chunk`, batches of 1, 3, 5, 7 or 13 poses
-    differed from the batch of 64 by up to 8e-16 in ik.)"""
+    """What makes the chunked and sharded runs exact: a pose (or path) in a batch of another
+    length and at another place gives the same bits as in one batch of 64. (Without the lane
+    alignment of `cobot_ik._chunk`, batches of 1, 3, 5, 7 or 13 poses differed from the batch
+    of 64 by up to 8e-16 in ik.) One unbatched pose is solved unpadded, for latency, and
+    agrees to rounding."""
     robot = ck.IIWA14
     q = random_q(robot, 64, seed=0)
     T, swivel = np.asarray(ck.fk(robot, q)), np.asarray(ck.swivel_of(robot, q))
@@ -120,9 +121,13 @@ def test_a_result_is_the_same_in_a_batch_of_any_length():
     }
     for what, fn in cases.items():
         whole = jax.tree.map(np.asarray, fn(slice(None)))
-        # alone (padded with copies of itself), 3 of them (a 16-element program, not the
-        # 64-element one), 63 from the second on (the same program, shifted by one)
-        for index in (5, slice(3, 6), slice(1, 64)):
+        # a batch of 1 (padded with copies of itself), of 3 (a 16-element program, not the
+        # 64-element one), of 63 from the second on (the same program, shifted by one)
+        for index in (slice(5, 6), slice(3, 6), slice(1, 64)):
             part = fn(index)
             for x, y in zip(jax.tree.leaves(part), jax.tree.leaves(whole), strict=True):
                 np.testing.assert_array_equal(x, y[index], err_msg=f"{what} at {index}")
+        if what.startswith("ik"):
+            alone = fn(5)
+            for x, y in zip(jax.tree.leaves(alone), jax.tree.leaves(whole), strict=True):
+                np.testing.assert_allclose(x, y[5], rtol=0, atol=1e-15, err_msg=what)

@@ -8,12 +8,13 @@ cache (1.6x faster at 10^6 poses on the development machine). The loop reads eac
 at the last element, so it overlaps its predecessor instead of needing padding (the overlap is
 computed twice and written with the same values).
 
-Lane alignment: XLA's CPU loops handle several elements per iteration (float64: 4 per AVX2
+Lane alignment: XLA's CPU loops handle several elements per iteration (float64: 4 per 256-bit
 register, two registers per iteration) and the leftover elements at the end of a loop in other
 code (scalar or narrower), which rounds some results differently in the last bit. So the same
 pose solved in batches of different lengths could differ by 2e-16. The batched entry points
-therefore flatten their batch and pad it, repeating the last element, to a multiple of
-`lanes(dtype)` before computing: every element then goes through the same vector code, and a
+therefore flatten their batch (if it has axes: a single unbatched pose or path is computed as
+it is, for latency) and pad it, repeating the last element, to a multiple of `lanes(dtype)`
+before computing: every element then goes through the same vector code, and a
 result is bit for bit the same whatever the length of the batch it was solved in, which is what
 makes chunked and sharded runs equal the plain call exactly (tested on the development machine;
 another CPU or XLA version may vectorise differently).
@@ -31,7 +32,7 @@ CHUNK = 32_768
 
 
 LANES = 16
-"""Batches are padded to a multiple of this. Measured on the development machine (AVX2):
+"""Batches are padded to a multiple of this. Measured on the development machine (256-bit code):
 float64 ik and track need 8, optimize_swivel (whose `(batch, restarts)` arrays XLA loops over
 differently) 16; float32 ik and track 16."""
 
@@ -70,10 +71,13 @@ def unflatten(x, batch: tuple):
 
 def aligned_call(fn: Callable, args: tuple, core_ndims: tuple[int, ...]):
     """`fn(*args)` on the broadcast batch of `args` flattened and padded to a multiple of
-    `lanes` (see the module doc); arguments as for `map_in_chunks`."""
+    `lanes` (see the module doc); arguments as for `map_in_chunks`. Without batch axes (one
+    pose) it is the plain `fn(*args)`: padding would double the latency of a single call."""
     batch = jnp.broadcast_shapes(
         *(a.shape[: a.ndim - k] for a, k in zip(args, core_ndims, strict=True))
     )
+    if batch == ():
+        return fn(*args)
     m = aligned_length(math.prod(batch), jnp.result_type(*args))
     flat = [flatten_pad(a, batch, k, m) for a, k in zip(args, core_ndims, strict=True)]
     return jax.tree.map(lambda o: unflatten(o, batch), fn(*flat))

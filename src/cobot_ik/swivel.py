@@ -407,11 +407,12 @@ def optimize_swivel(
         return _optimize_jit(robot, T, branch, dynamic, key, restarts, steps, grid, optimizer)
 
     # Lane-aligned (`_chunk`), so that a pose's optimum is bit for bit the same in a batch of
-    # any length, unless the robot or the objective's numbers carry the batch axes.
+    # any length, unless it is one unbatched pose or the robot or the objective's numbers carry
+    # the batch axes.
     batch = branch.shape
     m = aligned_length(math.prod(batch), T.dtype)
     padded = flatten_pad(T, batch, 2, m), flatten_pad(branch, batch, 0, m)
-    if batch_shape(robot) or not _broadcasts(run, *padded):
+    if batch == () or batch_shape(robot) or not _broadcasts(run, *padded):
         return run(T, branch)
     return jax.tree.map(lambda x: unflatten(x, batch), run(*padded))
 

@@ -400,6 +400,7 @@ def _track_call(robot, constant, inputs, settings):
     batch = jax.eval_shape(path.pose, zero).shape[:-2]
     starts = (q0.shape[:-1],) if q0 is not None else (jnp.shape(swivel), jnp.shape(branch))
     batch = jnp.broadcast_shapes(batch, *starts)
+    aligned = aligned and batch != ()  # (one path is tracked as it is, for latency)
     if aligned:  # (stored before the loop, not re-read through the padding at every step)
         m = aligned_length(math.prod(batch), zero.dtype)
         pad = functools.partial(flatten_pad, batch=batch, m=m, keep_unbatched=True)
