@@ -410,16 +410,18 @@ def optimize_swivel(
     # any length, unless it is one unbatched pose or the robot or the objective's numbers carry
     # the batch axes.
     batch = branch.shape
+    if batch == () or batch_shape(robot):
+        return run(T, branch)
     m = aligned_length(math.prod(batch), T.dtype)
     padded = flatten_pad(T, batch, 2, m), flatten_pad(branch, batch, 0, m)
-    if batch == () or batch_shape(robot) or not _broadcasts(run, *padded):
+    if not _broadcasts(run, *padded):
         return run(T, branch)
     return jax.tree.map(lambda x: unflatten(x, batch), run(*padded))
 
 
 def _broadcasts(fn, *args) -> bool:
     """Whether `fn(*args)` traces (an objective with per-pose numbers does not on a padded
-    batch). Cached with the compiled function: the call that follows does not trace again."""
+    batch); an abstract evaluation, nothing is compiled or run."""
     try:
         jax.eval_shape(fn, *args)
     except (TypeError, ValueError):
