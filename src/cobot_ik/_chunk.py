@@ -13,7 +13,7 @@ register, two registers per iteration) and the leftover elements at the end of a
 code (scalar or narrower), which rounds some results differently in the last bit. So the same
 pose solved in batches of different lengths could differ by 2e-16. The batched entry points
 therefore flatten their batch (if it has axes: a single unbatched pose or path is computed as
-it is, for latency) and pad it, repeating the last element, to a multiple of `lanes(dtype)`
+it is, for latency) and pad it, repeating the last element, to a multiple of `LANES`
 before computing: every element then goes through the same vector code, and a
 result is bit for bit the same whatever the length of the batch it was solved in, which is what
 makes chunked and sharded runs equal the plain call exactly (tested on the development machine;
@@ -37,16 +37,9 @@ float64 ik and track need 8, optimize_swivel (whose `(batch, restarts)` arrays X
 differently) 16; float32 ik and track 16."""
 
 
-def lanes(dtype) -> int:
-    """Elements per vector-loop iteration to align batches of `dtype` to (`LANES`)."""
-    del dtype
-    return LANES
-
-
-def aligned_length(n: int, dtype) -> int:
-    """`n` rounded up to a multiple of `lanes(dtype)` (0 stays 0)."""
-    k = lanes(dtype)
-    return -(-n // k) * k
+def aligned_length(n: int) -> int:
+    """`n` rounded up to a multiple of `LANES` (0 stays 0)."""
+    return -(-n // LANES) * LANES
 
 
 def flatten_pad(x, batch: tuple, core_ndim: int, m: int, keep_unbatched: bool = False):
@@ -71,14 +64,14 @@ def unflatten(x, batch: tuple):
 
 def aligned_call(fn: Callable, args: tuple, core_ndims: tuple[int, ...]):
     """`fn(*args)` on the broadcast batch of `args` flattened and padded to a multiple of
-    `lanes` (see the module doc); arguments as for `map_in_chunks`. Without batch axes (one
+    `LANES` (see the module doc); arguments as for `map_in_chunks`. Without batch axes (one
     pose) it is the plain `fn(*args)`: padding would double the latency of a single call."""
     batch = jnp.broadcast_shapes(
         *(a.shape[: a.ndim - k] for a, k in zip(args, core_ndims, strict=True))
     )
     if batch == ():
         return fn(*args)
-    m = aligned_length(math.prod(batch), jnp.result_type(*args))
+    m = aligned_length(math.prod(batch))
     flat = [flatten_pad(a, batch, k, m) for a, k in zip(args, core_ndims, strict=True)]
     return jax.tree.map(lambda o: unflatten(o, batch), fn(*flat))
 

@@ -30,7 +30,6 @@ closed-form root, see `feasible`). Both are exact at an exact optimum.
 from __future__ import annotations
 
 import functools
-import math
 from typing import NamedTuple
 
 import jax
@@ -39,7 +38,7 @@ import numpy as np
 import optax
 
 from . import _checks
-from ._chunk import aligned_length, flatten_pad, unflatten
+from ._chunk import aligned_call
 from .analytic import _ik_one_branch
 from .feasible import SwivelIntervals, _feasible, _near_singular_swivels
 from .objectives import limit_cost
@@ -409,14 +408,12 @@ def optimize_swivel(
     # Lane-aligned (`_chunk`), so that a pose's optimum is bit for bit the same in a batch of
     # any length, unless it is one unbatched pose or the robot or the objective's numbers carry
     # the batch axes.
-    batch = branch.shape
-    if batch == () or batch_shape(robot):
+    def aligned(T, branch):
+        return aligned_call(run, (T, branch), (2, 0))
+
+    if T.ndim == 2 or batch_shape(robot) or not _broadcasts(aligned, T, branch):
         return run(T, branch)
-    m = aligned_length(math.prod(batch), T.dtype)
-    padded = flatten_pad(T, batch, 2, m), flatten_pad(branch, batch, 0, m)
-    if not _broadcasts(run, *padded):
-        return run(T, branch)
-    return jax.tree.map(lambda x: unflatten(x, batch), run(*padded))
+    return aligned(T, branch)
 
 
 def _broadcasts(fn, *args) -> bool:

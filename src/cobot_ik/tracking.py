@@ -355,14 +355,11 @@ def track(
         q0 = _checks.joints(q0, "q0", dtype=dtype)
     else:
         _checks.branch(branch)
-    # The library's paths run lane-aligned (`_chunk`): each path's result is then bit for bit
-    # the same in a batch of any length, which makes chunked and sharded runs exact.
-    aligned = isinstance(path, _Path) and not batch_shape(robot)
     # A concrete robot is compiled in as constants, whether `track` is called as it is or
     # under an outer `jit` that closes over the robot: the same program either way (and XLA
     # folds the identity base and tool, unit signs and zero offsets away).
     concrete = _checks.is_concrete(robot)
-    settings = (dt, steps, null_space, integrator, method, aligned)
+    settings = (dt, steps, null_space, integrator, method)
     return _track_call(
         None if concrete else robot,
         _Constant(robot) if concrete else None,
@@ -392,7 +389,7 @@ def _track_call(robot, constant, inputs, settings):
     same code as a call under an outer `jit` (`sharded`, `solve_in_chunks`). The barrier keeps
     XLA from folding the other numbers, which an outer `jit` may see as constants, into
     differently rounded code."""
-    dt, steps, null_space, integrator, method, aligned = settings
+    dt, steps, null_space, integrator, method = settings
     path, q0, swivel, branch, gain, eps0, w0 = jax.lax.optimization_barrier(inputs)
     if constant is not None:
         robot = constant.robot
@@ -400,9 +397,12 @@ def _track_call(robot, constant, inputs, settings):
     batch = jax.eval_shape(path.pose, zero).shape[:-2]
     starts = (q0.shape[:-1],) if q0 is not None else (jnp.shape(swivel), jnp.shape(branch))
     batch = jnp.broadcast_shapes(batch, *starts)
-    aligned = aligned and batch != ()  # (one path is tracked as it is, for latency)
+    # The library's paths run lane-aligned (`_chunk`): each path's result is then bit for bit
+    # the same in a batch of any length, which makes chunked and sharded runs exact. One path
+    # is tracked as it is, for latency.
+    aligned = isinstance(path, _Path) and not batch_shape(robot) and batch != ()
     if aligned:  # (stored before the loop, not re-read through the padding at every step)
-        m = aligned_length(math.prod(batch), zero.dtype)
+        m = aligned_length(math.prod(batch))
         pad = functools.partial(flatten_pad, batch=batch, m=m, keep_unbatched=True)
         path = v.materialize(path._flatten_pad(batch, m))
         if q0 is not None:
