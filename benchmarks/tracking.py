@@ -7,8 +7,8 @@ float64, Euler; the paper's decoupled method (J5 for q1..q4, analytic wrist) bes
 full-Jacobian baseline (`method="full"`, the 6x7 DLS of eq. 14), and the limit estimate of
 `limit.py`: a fused elementwise kernel with the transcendental operations of one decoupled
 step (counted from its jaxpr), run on `batch x steps` elements (at most 3,001,000) with the
-step's 7 inputs and 19 outputs. Medians over the repeats; the first call (compile and run) is
-reported apart.
+step's 7 inputs and 19 outputs. `track` is called as a user calls it, outside `jit`. Medians
+over the repeats; the first call (compile and run) is reported apart.
 """
 
 from __future__ import annotations
@@ -65,7 +65,9 @@ def measure(
             q0 = ck.ik(robot, paths.pose(dtype(0)), dtype(0)).q
             row = {"dtype": np.dtype(dtype).name, "batch": n, "steps": steps, "full": None}
             for method in ("decoupled", "full") if full else ("decoupled",):
-                fn = jax.jit(lambda p, q, m=method: ck.track(robot, p, q, steps=steps, method=m))
+                # the call as a user makes it (eager: the decoupled tracker of a large enough
+                # batch runs in parallel parts on the CPU cores, `cobot_ik._parallel`)
+                fn = lambda p, q, m=method: ck.track(robot, p, q, steps=steps, method=m)  # noqa: E731
                 reps = repeats if n * steps < 5e6 or method == "decoupled" else 1
                 first, t = compile_and_time(fn, paths, q0, repeats=reps)
                 row[method] = n * steps / t

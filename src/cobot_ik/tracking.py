@@ -10,7 +10,9 @@ that converges (`e = r5_d - r5` with `+K e`; the paper prints the opposite, see 
 desired wrist velocity ṙ5_d comes from the path by forward-mode autodiff in time.
 
 One `lax.scan` runs over the time steps; leading batch axes of the path fields and of `q0` are
-tracked together, written as elementwise expressions on the batch (struct of arrays).
+tracked together, written as elementwise expressions on the batch (struct of arrays). q and qd
+are written in place into arrays of the result's layout at every step; outside `jit`, a large
+batch is cut into parts tracked at once on the CPU's cores (`_parallel`).
 """
 
 from __future__ import annotations
@@ -25,7 +27,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _checks, _math
+from . import _checks, _math, _parallel
 from . import _vec as v
 from ._chunk import aligned_length, flatten_pad, unflatten
 from .analytic import _remove_base_tool, _wrist_sines, ik
@@ -329,6 +331,10 @@ def track(
 
     Returns:
         `TrackResult`, see there.
+
+    On the CPU, a call outside `jit` with at least `2 * _parallel.MIN_ROWS` paths (decoupled
+    method) runs as parallel parts of the batch, one a core (`cobot_ik._parallel`), with the
+    same result bit for bit; under `jit` (and in `sharded`, `solve_in_chunks`) it is one program.
     """
     if integrator not in _INTEGRATORS:
         raise ValueError(f"integrator must be one of {_INTEGRATORS}, got {integrator!r}.")
@@ -349,7 +355,7 @@ def track(
             raise ValueError("path.duration is traced: give the number of steps as `steps=`.")
         steps = round(float(np.max(np.asarray(path.duration))) / dt) + 1
     zero = jnp.asarray(0.0, jnp.result_type(*jax.tree.leaves(path)))
-    T_start = jax.eval_shape(path.pose, zero)
+    T_start = jax.eval_shape(_pose, path, zero)
     dtype = T_start.dtype
     if q0 is not None:
         q0 = _checks.joints(q0, "q0", dtype=dtype)
@@ -360,12 +366,63 @@ def track(
     # folds the identity base and tool, unit signs and zero offsets away).
     concrete = _checks.is_concrete(robot)
     settings = (dt, steps, null_space, integrator, method)
-    return _track_call(
-        None if concrete else robot,
-        _Constant(robot) if concrete else None,
-        (path, q0, swivel, branch, gain, eps0, w0),
-        settings,
-    )
+    inputs = (path, q0, swivel, branch, gain, eps0, w0)
+    if not concrete:
+        return _track_call(robot, None, inputs, settings)
+    constant = _Constant(robot)
+    batch = _batch(T_start.shape[:-2], q0, swivel, branch)
+    # (The full-Jacobian baseline's batched 6x6 solves round differently in parts: not split.)
+    if method == "decoupled" and isinstance(path, _Path) and not batch_shape(robot) and batch:
+        k = _parallel.parts(math.prod(batch), jax.tree.leaves((robot, inputs)))
+        if k > 1:
+            return _track_parts(constant, inputs, settings, batch, k)
+    return _track_call(None, constant, inputs, settings)
+
+
+def _batch(path_batch: tuple, q0, swivel, branch) -> tuple:
+    """The batch shape of a `track` call: the path's broadcast with q0's or swivel's and
+    branch's."""
+    starts = (q0.shape[:-1],) if q0 is not None else (jnp.shape(swivel), jnp.shape(branch))
+    return jnp.broadcast_shapes(path_batch, *starts)
+
+
+def _track_parts(constant, inputs, settings, batch: tuple, k: int) -> TrackResult:
+    """`_track_call` on the batch cut into `k` lane-aligned parts of the same length (the
+    last padded by repeating the last path), run at once on the CPU cores (`_parallel`); the
+    same numbers as the whole batch in one call."""
+    path, q0, swivel, branch, gain, eps0, w0 = inputs
+    n = math.prod(batch)
+    rows = aligned_length(-(-n // k))
+    pad = functools.partial(flatten_pad, batch=batch, m=rows * k, keep_unbatched=True)
+    path = path._flatten_pad(batch, rows * k)
+    if q0 is not None:
+        q0 = pad(q0, core_ndim=1)
+    swivel, branch = pad(swivel, core_ndim=0), pad(branch, core_ndim=0)
+
+    def part(i: int) -> tuple:
+        cut = lambda x, core: x[i * rows : (i + 1) * rows] if jnp.ndim(x) > core else x  # noqa: E731
+        fields = {f: cut(getattr(path, f), c) for f, c in path._CORE_NDIMS.items()}
+        starts = (None if q0 is None else cut(q0, 1), cut(swivel, 0), cut(branch, 0))
+        return (None, constant, (path.replace(**fields), *starts, gain, eps0, w0), settings)
+
+    args = [part(i) for i in range(k)]
+    key = (constant, settings, _parallel.signature(args[0][2]))
+    return _join(_parallel.map_parts(_track_call, args, key), batch)
+
+
+@functools.partial(jax.jit, static_argnums=1)
+def _join(results: list, batch: tuple) -> TrackResult:
+    """The parts' results as one: concatenated, the padding dropped, the batch shape restored."""
+    n = math.prod(batch)
+    fields = (jnp.concatenate(x)[:n] for x in list(zip(*results, strict=True))[1:])
+    return TrackResult(results[0].t, *(x.reshape(batch + x.shape[1:]) for x in fields))
+
+
+@jax.jit
+def _pose(path, t):
+    """`path.pose(t)`, jitted so that `jax.eval_shape` of it hits jit's trace cache: tracing a
+    path's pose anew took 20 ms, at every call of `track`."""
+    return path.pose(t)
 
 
 class _Constant:
@@ -394,9 +451,7 @@ def _track_call(robot, constant, inputs, settings):
     if constant is not None:
         robot = constant.robot
     zero = jnp.asarray(0.0, jnp.result_type(*jax.tree.leaves(path)))
-    batch = jax.eval_shape(path.pose, zero).shape[:-2]
-    starts = (q0.shape[:-1],) if q0 is not None else (jnp.shape(swivel), jnp.shape(branch))
-    batch = jnp.broadcast_shapes(batch, *starts)
+    batch = _batch(jax.eval_shape(_pose, path, zero).shape[:-2], q0, swivel, branch)
     # The library's paths run lane-aligned (`_chunk`): each path's result is then bit for bit
     # the same in a batch of any length, which makes chunked and sharded runs exact. One path
     # is tracked as it is, for latency.
@@ -411,10 +466,11 @@ def _track_call(robot, constant, inputs, settings):
     if q0 is None:
         q0 = ik(robot, path.pose(zero), swivel, branch).q
     q0 = jnp.broadcast_to(q0, ((m,) if aligned else batch) + (7,))
+    keep = math.prod(batch) if aligned else None  # (the padding is not written out)
     if method == "full":
-        result = _track_full(robot, path, q0, dt, steps, gain, eps0, w0, integrator)
+        result = _track_full(robot, path, q0, dt, steps, gain, eps0, w0, integrator, keep)
     else:
-        result = _track(robot, path, q0, dt, steps, gain, eps0, w0, null_space, integrator)
+        result = _track(robot, path, q0, dt, steps, gain, eps0, w0, null_space, integrator, keep)
     if not aligned:
         return result
     return TrackResult(result.t, *(unflatten(x, batch) for x in result[1:]))
@@ -433,19 +489,37 @@ def _rk4_or_euler(rate, state, t, dt, integrator, first_rate):
     return _axpy(dt, slope, state)
 
 
-def _finish(times, q0, outs) -> TrackResult:
-    """Stack the scan's per-joint outputs and move the step axis after the batch axes."""
-    q, qd, *scalars = outs
-    n_batch, steps = q0.ndim - 1, times.shape[0]
-    q, qd = (jnp.moveaxis(jnp.stack(jnp.broadcast_arrays(*x), -1), 0, n_batch) for x in (q, qd))
-    scalars = (
-        jnp.moveaxis(jnp.broadcast_to(x, (steps, *q0.shape[:-1])), 0, n_batch) for x in scalars
-    )
+def _scan_steps(step, carry, times, q0, keep) -> TrackResult:
+    """`lax.scan` of `step(carry, t) -> (carry, (q, qd, *scalars))` over `times`, into a
+    `TrackResult` whose batch is the first `keep` rows of `q0`'s (all of them if None).
+
+    q and qd are written at every step into buffers of the result's layout `(..., n, 7)`, the
+    carry of the loop, updated in place: stacking the scan's `(n, ...)` outputs and moving the
+    step axis after the batch afterwards is a strided pass over all of them, which cost a third
+    of a 1,000-path run (3,001 steps). The scalars are the scan's outputs, transposed at the end
+    (a cheap 2-D transpose)."""
+    steps, batch, rows = times.shape[0], q0.shape[:-1], slice(keep)
+    shape = batch if keep is None else (keep,)
+    # (like q0, so that under `shard_map` the buffers vary along the mesh as q0 does)
+    buffers = tuple(jnp.zeros_like(q0, shape=(*shape, steps, 7)) for _ in range(2))
+
+    def write(buffer, joints, i):
+        row = jnp.broadcast_to(jnp.stack(jnp.broadcast_arrays(*joints), -1), (*batch, 7))[rows]
+        return jax.lax.dynamic_update_slice(buffer, row[..., None, :], (0,) * len(shape) + (i, 0))
+
+    def body(state, x):
+        inner, buffers = state
+        i, t = x
+        inner, (q, qd, *scalars) = step(inner, t)
+        return (inner, (write(buffers[0], q, i), write(buffers[1], qd, i))), scalars
+
+    (_, (q, qd)), scalars = jax.lax.scan(body, (carry, buffers), (jnp.arange(steps), times))
+    scalars = (jnp.moveaxis(jnp.broadcast_to(x, (steps, *batch)), 0, -1)[rows] for x in scalars)
     return TrackResult(times, q, qd, *scalars)
 
 
-@functools.partial(jax.jit, static_argnames=("dt", "steps", "integrator"))
-def _track_full(robot, path, q0, dt, steps, gain, eps0, w0, integrator):
+@functools.partial(jax.jit, static_argnames=("dt", "steps", "integrator", "keep"))
+def _track_full(robot, path, q0, dt, steps, gain, eps0, w0, integrator, keep):
     """The baseline: DLS on the full 6x7 Jacobian (eq. 14 with the damping of eqs. 17, 19)."""
     dtype = q0.dtype
     robot = robot.astype(dtype)
@@ -495,12 +569,11 @@ def _track_full(robot, path, q0, dt, steps, gain, eps0, w0, integrator):
         q_next = _rk4_or_euler(lambda q, t: rate(q, t)[0], q, t, dt, integrator, qd)
         return q_next, out
 
-    _, outs = jax.lax.scan(step, tuple(q0[..., i] for i in range(7)), times)
-    return _finish(times, q0, outs)
+    return _scan_steps(step, tuple(q0[..., i] for i in range(7)), times, q0, keep)
 
 
-@functools.partial(jax.jit, static_argnames=("dt", "steps", "null_space", "integrator"))
-def _track(robot, path, q0, dt, steps, gain, eps0, w0, null_space, integrator):
+@functools.partial(jax.jit, static_argnames=("dt", "steps", "null_space", "integrator", "keep"))
+def _track(robot, path, q0, dt, steps, gain, eps0, w0, null_space, integrator, keep):
     dtype = q0.dtype
     robot = robot.astype(dtype)
     tiny = 16 * float(jnp.finfo(dtype).eps)
@@ -557,5 +630,4 @@ def _track(robot, path, q0, dt, steps, gain, eps0, w0, null_space, integrator):
 
     qp0 = tuple(q0[..., i] for i in range(4))
     wrist0 = tuple(q0[..., i] for i in range(4, 7))
-    _, outs = jax.lax.scan(step, (qp0, wrist0), times)
-    return _finish(times, q0, outs)
+    return _scan_steps(step, (qp0, wrist0), times, q0, keep)
