@@ -136,7 +136,8 @@ def test_a_result_is_the_same_in_a_batch_of_any_length():
 def test_track_split_over_the_cores_equals_one_program(monkeypatch):
     """An eager `track` of enough paths runs as one program per core on parts of the batch
     (`cobot_ik._parallel`); the parts are lane-aligned, so the result is the one program's,
-    bit for bit, whatever the batch shape, the default start or the null-space term."""
+    bit for bit, here with a 2-D batch, the default start, a null-space term and RK4 (64
+    paths in 2 parts, without them, in the any-length test when it runs alone)."""
     from cobot_ik import _parallel
 
     robot = ck.IIWA14
@@ -144,17 +145,23 @@ def test_track_split_over_the_cores_equals_one_program(monkeypatch):
     grid = jax.tree.map(lambda x: x.reshape((2, 25, *x.shape[1:])), paths)  # a 2-D batch
     swivel = np.linspace(-0.5, 0.5, 50).reshape(2, 25)
     monkeypatch.setattr(_parallel, "cores", lambda: 3)
-    for kwargs in ({}, {"null_space": ck.JointLimitAvoidance(0.5), "integrator": "rk4"}):
-        run = lambda kw=kwargs: ck.track(robot, grid, swivel=swivel, steps=41, **kw)  # noqa: E731
-        monkeypatch.setattr(_parallel, "MIN_ROWS", 16)
-        assert _parallel.parts(50, jax.tree.leaves(grid)) == 3  # 3 parts of 32, 46 rows padding
-        split = run()
-        monkeypatch.setattr(_parallel, "MIN_ROWS", 10**9)
-        whole = run()
-        assert split.q.shape == (2, 25, 41, 7) and split.wrist_error.shape == (2, 25, 41)
-        for x, y in zip(split, whole, strict=True):
-            np.testing.assert_array_equal(x, y)
-        # under an outer jit the call is one program whatever the batch
-        monkeypatch.setattr(_parallel, "MIN_ROWS", 16)
-        for x, y in zip(jax.jit(run)(), whole, strict=True):
-            np.testing.assert_array_equal(x, y)
+    run = lambda: ck.track(  # noqa: E731
+        robot,
+        grid,
+        swivel=swivel,
+        steps=41,
+        null_space=ck.JointLimitAvoidance(0.5),
+        integrator="rk4",
+    )
+    monkeypatch.setattr(_parallel, "MIN_ROWS", 16)
+    assert _parallel.parts(50, jax.tree.leaves(grid)) == 3  # 3 parts of 32, 46 rows padding
+    split = run()
+    monkeypatch.setattr(_parallel, "MIN_ROWS", 10**9)
+    whole = run()
+    assert split.q.shape == (2, 25, 41, 7) and split.wrist_error.shape == (2, 25, 41)
+    for x, y in zip(split, whole, strict=True):
+        np.testing.assert_array_equal(x, y)
+    # under an outer jit the call is one program whatever the batch
+    monkeypatch.setattr(_parallel, "MIN_ROWS", 16)
+    for x, y in zip(jax.jit(run)(), whole, strict=True):
+        np.testing.assert_array_equal(x, y)
