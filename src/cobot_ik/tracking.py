@@ -372,7 +372,7 @@ def track(
     constant = _Constant(robot)
     batch = _batch(T_start.shape[:-2], q0, swivel, branch)
     # (The full-Jacobian baseline's batched 6x6 solves round differently in parts: not split.)
-    if method == "decoupled" and isinstance(path, _Path) and not batch_shape(robot) and batch:
+    if method == "decoupled" and _aligned(robot, path, batch):
         k = _parallel.parts(math.prod(batch), jax.tree.leaves((robot, inputs)))
         if k > 1:
             return _track_parts(constant, inputs, settings, batch, k)
@@ -386,18 +386,28 @@ def _batch(path_batch: tuple, q0, swivel, branch) -> tuple:
     return jnp.broadcast_shapes(path_batch, *starts)
 
 
+def _aligned(robot: Robot, path, batch: tuple) -> bool:
+    """Whether a `track` call runs lane-aligned (`_chunk`): a batch of the library's paths on
+    one robot (a single path is tracked as it is, for latency)."""
+    return isinstance(path, _Path) and not batch_shape(robot) and batch != ()
+
+
+def _padded(path: _Path, q0, swivel, branch, batch: tuple, m: int) -> tuple:
+    """The path(s) and starts broadcast to `batch`, flattened and padded to `m` by repeating
+    the last (`_chunk.flatten_pad`); q0 (if given), swivel and branch without batch axes stay
+    as they are (they broadcast)."""
+    pad = functools.partial(flatten_pad, batch=batch, m=m, keep_unbatched=True)
+    q0 = None if q0 is None else pad(q0, core_ndim=1)
+    return path._flatten_pad(batch, m), q0, pad(swivel, core_ndim=0), pad(branch, core_ndim=0)
+
+
 def _track_parts(constant, inputs, settings, batch: tuple, k: int) -> TrackResult:
     """`_track_call` on the batch cut into `k` lane-aligned parts of the same length (the
     last padded by repeating the last path), run at once on the CPU cores (`_parallel`); the
     same numbers as the whole batch in one call."""
     path, q0, swivel, branch, gain, eps0, w0 = inputs
-    n = math.prod(batch)
-    rows = aligned_length(-(-n // k))
-    pad = functools.partial(flatten_pad, batch=batch, m=rows * k, keep_unbatched=True)
-    path = path._flatten_pad(batch, rows * k)
-    if q0 is not None:
-        q0 = pad(q0, core_ndim=1)
-    swivel, branch = pad(swivel, core_ndim=0), pad(branch, core_ndim=0)
+    rows = aligned_length(-(-math.prod(batch) // k))
+    path, q0, swivel, branch = _padded(path, q0, swivel, branch, batch, rows * k)
 
     def part(i: int) -> tuple:
         cut = lambda x, core: x[i * rows : (i + 1) * rows] if jnp.ndim(x) > core else x  # noqa: E731
@@ -413,9 +423,8 @@ def _track_parts(constant, inputs, settings, batch: tuple, k: int) -> TrackResul
 @functools.partial(jax.jit, static_argnums=1)
 def _join(results: list, batch: tuple) -> TrackResult:
     """The parts' results as one: concatenated, the padding dropped, the batch shape restored."""
-    n = math.prod(batch)
-    fields = (jnp.concatenate(x)[:n] for x in list(zip(*results, strict=True))[1:])
-    return TrackResult(results[0].t, *(x.reshape(batch + x.shape[1:]) for x in fields))
+    fields = list(zip(*results, strict=True))[1:]
+    return TrackResult(results[0].t, *(unflatten(jnp.concatenate(x), batch) for x in fields))
 
 
 @jax.jit
@@ -455,14 +464,11 @@ def _track_call(robot, constant, inputs, settings):
     # The library's paths run lane-aligned (`_chunk`): each path's result is then bit for bit
     # the same in a batch of any length, which makes chunked and sharded runs exact. One path
     # is tracked as it is, for latency.
-    aligned = isinstance(path, _Path) and not batch_shape(robot) and batch != ()
+    aligned = _aligned(robot, path, batch)
     if aligned:  # (stored before the loop, not re-read through the padding at every step)
         m = aligned_length(math.prod(batch))
-        pad = functools.partial(flatten_pad, batch=batch, m=m, keep_unbatched=True)
-        path = v.materialize(path._flatten_pad(batch, m))
-        if q0 is not None:
-            q0 = v.materialize(pad(q0, core_ndim=1))
-        swivel, branch = pad(swivel, core_ndim=0), pad(branch, core_ndim=0)
+        path, q0, swivel, branch = _padded(path, q0, swivel, branch, batch, m)
+        path, q0 = v.materialize(path), None if q0 is None else v.materialize(q0)
     if q0 is None:
         q0 = ik(robot, path.pose(zero), swivel, branch).q
     q0 = jnp.broadcast_to(q0, ((m,) if aligned else batch) + (7,))
