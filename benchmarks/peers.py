@@ -42,7 +42,6 @@ from collections.abc import Callable
 import jax
 
 jax.config.update("jax_enable_x64", True)
-import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import cobot_ik as ck  # noqa: E402
@@ -73,29 +72,34 @@ MINUTE = 60.0  # s: a batch that would take longer is skipped
 TRACIK_TIMEOUT = 0.005  # s, pytracik's default
 PK_RETRIES = 10  # the number in pytorch-kinematics' README
 SETS = ("general", "q3 = 0")  # the two sets of poses
+SEED_NOISE = 0.3  # rad: the seeds of solve(Nearest) are the true configurations plus this noise
 
 
 @dataclasses.dataclass(frozen=True)
 class Poses:
-    """Target poses `T (..., 4, 4)` with the configurations they came from (`q (..., 7)`) and the
-    swivel angle and branch of those (for `ck.ik` given the true ones)."""
+    """Target poses `T (..., 4, 4)` with the configurations they came from (`q (..., 7)`), the
+    swivel angle and branch of those (for `ck.ik` given the true ones) and a seed near each
+    (`q` plus N(0, SEED_NOISE) rad per joint, for `solve(Nearest)`)."""
 
     name: str
     q: np.ndarray
     T: np.ndarray
     swivel: np.ndarray
     branch: np.ndarray
+    seed: np.ndarray
 
     @classmethod
     def of(cls, name: str, robot: ck.Robot, q: np.ndarray) -> Poses:
         swivel, branch = ck.swivel_of(robot, q), ck.branch_of(robot, q)
-        return cls(name, q, np.asarray(ck.fk(robot, q)), np.asarray(swivel), np.asarray(branch))
+        seed = q + np.random.default_rng(1).normal(0.0, SEED_NOISE, q.shape)
+        T = np.asarray(ck.fk(robot, q))
+        return cls(name, q, T, np.asarray(swivel), np.asarray(branch), seed)
 
     def head(self, n: int) -> Poses:
-        return Poses(self.name, self.q[:n], self.T[:n], self.swivel[:n], self.branch[:n])
+        return Poses(*(getattr(self, f.name)[:n] for f in dataclasses.fields(self)[1:]))
 
     def at(self, i: int) -> Poses:
-        return Poses(self.name, self.q[i], self.T[i], self.swivel[i], self.branch[i])
+        return Poses(*(getattr(self, f.name)[i] for f in dataclasses.fields(self)[1:]))
 
     def __len__(self) -> int:
         return len(self.q)
@@ -231,75 +235,57 @@ class Jitted:
 
 def cobot_ik_peers(robot: ck.Robot) -> list[Peer]:
     solve = Jitted(lambda T: ck.solve(robot, T).q)
+    nearest = Jitted(lambda T, seed: ck.solve(robot, T, ck.objectives.Nearest(seed)).q)
+    any_solution = Jitted(lambda T: ck.solve(robot, T, None).q)
     ik = Jitted(lambda T, swivel, branch: ck.ik(robot, T, swivel, branch).q)
-    solve_settings = (
-        "ck.solve, the global solver: all 8 branches, swivel angle by optimize_swivel on the"
-        " exact feasible intervals (objective limit_cost; grid 64, restarts 4, steps 30),"
+    search = (
+        "all 8 branches on the closed form in θ: ring of 48 angles, the arcs between limit"
+        " roots, Newton polish on the exact feasible interval (grid 48, restarts 3, steps 8),"
         " jax.jit, float64"
+    )
+    peers = []
+    for s in SETS:
+        peers.append(
+            Peer(
+                "cobot-ik solve",
+                s,
+                f"ck.solve, objective limit_cost: {search}",
+                lambda p: solve(p.T),
+                lambda p: solve(p.T),
+                prepare=lambda p: solve.prepare(p.T),
+            )
+        )
+    peers.append(
+        Peer(
+            "cobot-ik solve(Nearest)",
+            "general",
+            f"ck.solve, objective Nearest(seed), seed = true q + N(0, {SEED_NOISE:g} rad) per"
+            f" joint (TRAC-IK's Distance mode): {search}",
+            lambda p: nearest(p.T, p.seed),
+            lambda p: nearest(p.T, p.seed),
+            prepare=lambda p: nearest.prepare(p.T, p.seed),
+        )
+    )
+    peers.append(
+        Peer(
+            "cobot-ik solve(objective=None)",
+            "general",
+            "ck.solve without objective: the middle of the widest exact feasible swivel interval"
+            " over the 8 branches (any in-limit solution, as TRAC-IK and EAIK give), jax.jit,"
+            " float64",
+            lambda p: any_solution(p.T),
+            lambda p: any_solution(p.T),
+            prepare=lambda p: any_solution.prepare(p.T),
+        )
     )
     ik_settings = (
         "ck.ik at the swivel angle and branch of the configuration the pose came from, jax.jit,"
         " float64"
     )
-
-    def any_feasible(T):
-        # Any in-limit solution: the middle of the widest exact feasible interval over the 8
-        # branches (what TRAC-IK and EAIK return is also just one in-limit solution).
-        T8 = jnp.broadcast_to(T, (8, *T.shape))
-        branches = jnp.arange(8).reshape(8, *[1] * (T.ndim - 2))
-        sets = ck.feasible_swivel(robot, T8, jnp.broadcast_to(branches, T8.shape[:-2]))
-        width = jnp.where(sets.valid, sets.hi - sets.lo, -1.0)
-        flat = jnp.moveaxis(width, 0, -2).reshape(*T.shape[:-2], -1)  # (N, 8 x 12 slots)
-        best = jnp.argmax(flat, axis=-1)
-        branch = best // width.shape[-1]
-        pick = lambda x: jnp.take_along_axis(  # noqa: E731
-            jnp.moveaxis(x, 0, -2).reshape(flat.shape), best[..., None], axis=-1
-        )[..., 0]
-        middle = 0.5 * (pick(sets.lo) + pick(sets.hi))
-        middle = jnp.where(jnp.any(sets.whole, axis=0), 0.0, middle)
-        q = ck.ik(robot, T, middle, branch).q
-        return jnp.where((jnp.max(flat, axis=-1) >= 0)[..., None], q, jnp.nan)
-
-    feasible = Jitted(any_feasible)
-
-    def run_feasible(p):
-        return feasible(p.T)
-
-    def compile_feasible(p):
-        return feasible.prepare(p.T)
-
-    def run_solve(p):
-        return solve(p.T)
-
-    def compile_solve(p):
-        return solve.prepare(p.T)
-
-    def run_ik(p):
-        return ik(p.T, p.swivel, p.branch)
-
-    def compile_ik(p):
-        return ik.prepare(p.T, p.swivel, p.branch)
-
-    name = "cobot-ik solve"
-    peers = [
-        Peer(name, s, solve_settings, run_solve, run_solve, prepare=compile_solve) for s in SETS
-    ]
-    feasible_settings = (
-        "ck.feasible_swivel on the 8 branches, the middle of the widest interval, ck.ik there"
-        " (any in-limit solution, as TRAC-IK and EAIK give), jax.jit, float64"
-    )
-    peers.append(
-        Peer(
-            "cobot-ik any feasible",
-            "general",
-            feasible_settings,
-            run_feasible,
-            run_feasible,
-            prepare=compile_feasible,
-        )
-    )
+    run_ik = lambda p: ik(p.T, p.swivel, p.branch)  # noqa: E731
+    prepare_ik = lambda p: ik.prepare(p.T, p.swivel, p.branch)  # noqa: E731
     name = "cobot-ik ik, true swivel and branch"
-    return [*peers, Peer(name, "general", ik_settings, run_ik, run_ik, prepare=compile_ik)]
+    return [*peers, Peer(name, "general", ik_settings, run_ik, run_ik, prepare=prepare_ik)]
 
 
 def eaik_frames(robot: ck.Robot) -> np.ndarray:

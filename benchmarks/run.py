@@ -22,10 +22,14 @@ import argparse
 import json
 import os
 import sys
+import time
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp  # noqa: E402
+import numpy as np  # noqa: E402
+
 import cobot_ik as ck  # noqa: E402
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -33,42 +37,104 @@ sys.path.insert(0, HERE)
 import analytic_ik  # noqa: E402
 import memory  # noqa: E402
 import tracking  # noqa: E402
-from common import compile_and_time, machine_info  # noqa: E402
+from common import machine_info, random_q  # noqa: E402
 from limit import ik_counts, track_step_counts  # noqa: E402
-from swivel import poses  # noqa: E402
 
 
-def swivel_rows(n_optimize: int, n_solve: int, repeats: int) -> list[dict]:
-    """Poses/s of the swivel choice on the iiwa 14, float64 (compilation excluded)."""
+def swivel_rows(n_optimize: int, n_solve: int, repeats: int, singles: int) -> list[dict]:
+    """Poses/s of the swivel choice on the iiwa 14, float64 (compilation excluded), each beside
+    `ik` at the same batch in the same run: the repeats interleave all the cases, so that the
+    ratio `ik / this` (the `ik` calls' worth per pose) is measured under one load. Then the
+    median of `singles` one-pose calls of `ik` and of each `solve` mode."""
     robot = ck.IIWA14
-    T, Ts = poses(n_optimize, seed=0), poses(n_solve, seed=1)
+    q = random_q(robot, max(n_optimize, n_solve), seed=1)
+    T = jnp.asarray(ck.fk(robot, q))
+    seeds = jnp.asarray(q + np.random.default_rng(2).normal(0.0, 0.3, q.shape))  # noise, rad
+    Tn, To = T[:n_solve], T[:n_optimize]
+    nearest = ck.objectives.Nearest(seeds[:n_solve])
     cases = [
-        ("optimize_swivel (limit_cost, branch 0)", T, lambda T: ck.optimize_swivel(robot, T)),
-        ("feasible_swivel (one branch)", T, lambda T: ck.feasible_swivel(robot, T)),
-        ("solve (8 branches, global)", Ts, lambda T: ck.solve(robot, T)),
+        ("ik (one swivel angle, branch 0)", Tn, lambda: ck.ik(robot, Tn, 0.3, 0)),
+        ("solve (limit_cost, 8 branches, global)", Tn, lambda: ck.solve(robot, Tn)),
+        ("solve (Nearest, seeds q + N(0, 0.3))", Tn, lambda: ck.solve(robot, Tn, nearest)),
+        ("solve (objective=None, widest interval)", Tn, lambda: ck.solve(robot, Tn, None)),
+        ("feasible_swivel (one branch)", Tn, lambda: ck.feasible_swivel(robot, Tn)),
+        ("ik (one swivel angle, branch 0) ", To, lambda: ck.ik(robot, To, 0.3, 0)),
+        ("optimize_swivel (limit_cost, branch 0)", To, lambda: ck.optimize_swivel(robot, To)),
     ]
+    first = []
+    for _, _, fn in cases:
+        start = time.perf_counter()
+        jax.block_until_ready(fn())
+        first.append(time.perf_counter() - start)
+    times = [[] for _ in cases]
+    for _ in range(repeats):
+        for i, (_, _, fn) in enumerate(cases):
+            start = time.perf_counter()
+            jax.block_until_ready(fn())
+            times[i].append(time.perf_counter() - start)
     rows = []
-    for name, T, fn in cases:
-        first, t = compile_and_time(fn, T, repeats=repeats)
+    for (name, T_, _), t0, ts in zip(cases, first, times, strict=True):
+        reference = times[0] if T_ is Tn else times[5]
         rows.append(
             {
-                "operation": name,
-                "batch": int(T.shape[0]),
-                "per_s": T.shape[0] / t,
-                "first_call_s": first,
+                "operation": name.strip(),
+                "batch": int(T_.shape[0]),
+                "per_s": T_.shape[0] / float(np.median(ts)),
+                "ik_calls_per_pose": float(np.median(ts) / np.median(reference)),
+                "first_call_s": t0,
+            }
+        )
+    one = {
+        "ik": lambda i: ck.ik(robot, T[i], 0.3, 0),
+        "solve": lambda i: ck.solve(robot, T[i]),
+        "solve (Nearest)": lambda i: ck.solve(robot, T[i], ck.objectives.Nearest(seeds[i])),
+        "solve (objective=None)": lambda i: ck.solve(robot, T[i], None),
+    }
+    single = {}
+    for name, fn in one.items():
+        jax.block_until_ready(fn(0))
+        ts = []
+        for i in range(singles):
+            start = time.perf_counter()
+            jax.block_until_ready(fn(i))
+            ts.append(time.perf_counter() - start)
+        single[name] = float(np.median(ts))
+    for row in rows:
+        row["one_pose_us"] = None
+    for name, seconds in single.items():
+        rows.append(
+            {
+                "operation": f"{name}, one pose (median of {singles} calls)",
+                "batch": 1,
+                "per_s": 1 / seconds,
+                "ik_calls_per_pose": seconds / single["ik"],
+                "first_call_s": None,
+                "one_pose_us": seconds * 1e6,
             }
         )
     return rows
 
 
+def _swivel(quick: bool) -> list[dict]:
+    rows = swivel_rows(
+        200 if quick else 5000, 200 if quick else 10_000, 2 if quick else 7, 20 if quick else 200
+    )
+    print(swivel_table(rows), flush=True)
+    return rows
+
+
 def swivel_table(rows: list[dict]) -> str:
     lines = [
-        "| operation (iiwa 14, float64) | batch | poses/s | first call s |",
-        "|---|---:|---:|---:|",
+        "| operation (iiwa 14, float64) | batch | poses/s | ik calls' worth per pose (same run)"
+        " | first call s |",
+        "|---|---:|---:|---:|---:|",
     ]
     for r in rows:
+        first = "" if r.get("first_call_s") is None else f"{r['first_call_s']:.1f}"
+        ratio = r.get("ik_calls_per_pose")
+        ratio = "" if ratio is None else f"{ratio:.1f}"
         lines.append(
-            f"| {r['operation']} | {r['batch']:,} | {r['per_s']:,.0f} | {r['first_call_s']:.1f} |"
+            f"| {r['operation']} | {r['batch']:,} | {r['per_s']:,.0f} | {ratio} | {first} |"
         )
     return "\n".join(lines)
 
@@ -92,6 +158,16 @@ def headline(results: dict) -> dict:
         "track_limit_per_s": track["limit"],
         "track_limit_ratio": track["limit"] / track["decoupled"],
     }
+
+
+def _rerun_note(m: dict | None) -> list[str]:
+    """A line naming the run of a table measured apart from the rest (`--only-swivel`)."""
+    if not m:
+        return []
+    return [
+        f"Measured in a run of its own (`--only-swivel`): commit {m['commit']}; {m['date']}.",
+        "",
+    ]
 
 
 def markdown(results: dict) -> str:
@@ -126,6 +202,7 @@ def markdown(results: dict) -> str:
         "",
         "## Swivel choice",
         "",
+        *_rerun_note(results.get("swivel_machine")),
         swivel_table(results["swivel"]),
     ]
     if results.get("memory"):
@@ -183,6 +260,11 @@ def main() -> None:
     parser.add_argument(
         "--only-memory", action="store_true", help="rerun the memory cases into results.json"
     )
+    parser.add_argument(
+        "--only-swivel",
+        action="store_true",
+        help="rerun the swivel cases (with their ik reference) into results.json",
+    )
     args = parser.parse_args()
     q = args.quick
     if args.only_memory:
@@ -190,6 +272,13 @@ def main() -> None:
             results = json.load(f)
         results["memory"] = memory.measure(q)
         print(memory.table(results["memory"]), flush=True)
+        write(results, args.out)
+        return
+    if args.only_swivel:
+        with open(os.path.join(args.out, "results.json")) as f:
+            results = json.load(f)
+        results["swivel_machine"] = machine_info()
+        results["swivel"] = _swivel(q)
         write(results, args.out)
         return
     results = {"machine": machine_info(), "quick": q}
@@ -201,8 +290,7 @@ def main() -> None:
     batches = tracking.BATCHES[: 2 if q else None]
     results["tracking"] = tracking.measure(batches, 301 if q else 3001, repeats=2 if q else 3)
     print("## swivel", flush=True)
-    results["swivel"] = swivel_rows(200 if q else 5000, 200 if q else 5000, 2 if q else 3)
-    print(swivel_table(results["swivel"]), flush=True)
+    results["swivel"] = _swivel(q)
     if not args.skip_memory:
         print("## memory", flush=True)
         results["memory"] = memory.measure(q)

@@ -104,18 +104,30 @@ def _inputs(d: Path) -> dict:
     )
 
     np.save(d / "poses_solve.npy", T_solve)
+    np.save(d / "seeds.npy", q_solve)  # the configurations themselves: the nearest is each one
     _write_csv(
         d / "path.csv",
         "t,x,y,z,phi,theta,psi",
         np.column_stack([t, T_path[:, :3, 3], _euler_zyz_of(T_path[:, :3, :3])]),
     )
-    return {"q_ik": q_ik, "T_solve": T_solve, "t_path": t, "T_path": T_path, "q_path0": q_a}
+    return {
+        "q_ik": q_ik,
+        "T_solve": T_solve,
+        "q_solve": q_solve,
+        "t_path": t,
+        "T_path": T_path,
+        "q_path0": q_a,
+    }
 
 
 def _bad_inputs(d: Path) -> None:
     """The malformed input files of BAD."""
     T = np.load(d / "poses.npy")[:3]
     (d / "poses.txt").write_text("1,2,3\n")
+    np.save(d / "seeds_short.npy", np.zeros((49, 7)))
+    nan = np.zeros((50, 7))
+    nan[3, 2] = np.nan
+    np.save(d / "seeds_nan.npy", nan)
     (d / "no_z.csv").write_text("x,y,phi,theta,psi\n0.5,0,0,1,0\n")
     (d / "no_orientation.csv").write_text("x,y,z\n0.5,0,0.5\n")
     (d / "both.csv").write_text("x,y,z,phi,theta,psi,qw,qx,qy,qz\n0.5,0,0.5,0,1,0,1,0,0,0\n")
@@ -184,6 +196,14 @@ BAD_IN_PROCESS = [
     ("swivel-objective", ["solve", "poses.npy", "--swivel", "0", "--objective", "limit",
      "-o", "p.npy"], 2, "not allowed with"),
     ("unknown-objective", ["solve", "poses.npy", "--objective", "x", "-o", "p.npy"], 2, "choice"),
+    ("seed-and-swivel", ["solve", "poses.npy", "--swivel", "0", "--seed", "seeds.npy",
+     "-o", "p.npy"], 2, "not allowed with"),
+    ("seed-shape", ["solve", "poses.npy", "--seed", "seeds_short.npy", "-o", "p.npy"], 1,
+     "seeds must have shape (50, 7)"),
+    ("seed-nan", ["solve", "poses.npy", "--seed", "seeds_nan.npy", "-o", "p.npy"], 1,
+     "row 3 is not finite"),
+    ("seed-missing", ["solve", "poses.npy", "--seed", "nothere.npy", "-o", "p.npy"], 1,
+     "no such file"),
     ("chunk", ["solve", "poses.npy", "--chunk", "0", "-o", "p.npy"], 2, "--chunk"),
     ("track-dt", ["track", "path.csv", "--dt", "0", "-o", "p.npz"], 2, "--dt"),
     ("robot-key", ["solve", "poses.npy", "--robot", "key.toml", "-o", "p.npy"], 1, "key(s) d2"),
@@ -197,6 +217,10 @@ BAD_IN_PROCESS = [
 GOOD = {
     # longest first: they start in this order
     "solve": ["solve", "poses_solve.npy", "--robot", "iiwa14", "-o", "solve.csv"],
+    "solve-seed": ["solve", "poses_solve.npy", "--robot", "iiwa14", "--seed", "seeds.npy",
+                   "-o", "seed.npy"],
+    "solve-any": ["solve", "poses_solve.npy", "--robot", "iiwa14", "--objective", "any",
+                  "-o", "any.npy"],
     "track": ["track", "path.csv", "--robot", "iiwa14", "--swivel", str(SWIVEL),
               "--branch", str(BRANCH), "--chunk", "150", "-o", "track.npz"],
     "ik-npy": ["solve", "poses.npy", "--robot", "iiwa14", "--swivel", str(SWIVEL),
@@ -353,6 +377,22 @@ def test_solve_round_trip(runs, work):
     np.testing.assert_array_equal(branch, np.asarray(ck.branch_of(ROBOT, q)))
     again = ck.ik(ROBOT, T_ref, swivel, branch)
     assert angle_error(again.q, q).max() < 1e-9
+
+
+def test_solve_nearest_to_seeds_and_any(runs, work):
+    """--seed: the nearest in-limit configuration to each seed (here the configuration the
+    pose came from, so the answer is that configuration); --objective any: an in-limit one."""
+    d, data = work
+    res = _ok(runs, "solve-seed")
+    assert "nearest to the seeds of seeds.npy: 50 ok" in res.stdout
+    np.testing.assert_allclose(np.load(d / "seed.npy"), data["q_solve"], atol=1e-7)
+    res = _ok(runs, "solve-any")
+    assert "any objective: 50 ok" in res.stdout
+    q = np.load(d / "any.npy")
+    assert np.all(np.load(d / "any.status.npy")["ok"])
+    assert np.all(q >= np.asarray(ROBOT.q_min)) and np.all(q <= np.asarray(ROBOT.q_max))
+    T = np.asarray(ck.fk(ROBOT, q))
+    assert np.abs(T - data["T_solve"]).max() < 1e-9
 
 
 # --- track --------------------------------------------------------------------------------------

@@ -208,7 +208,7 @@ def test_solve_finds_the_global_minimum_over_branches(solved):
     T, value = T[:200], np.asarray(sol.value)[:200]
     per_branch = [_reference_minimum(ROBOT, T, ck.limit_cost, b)[0] for b in range(8)]
     reference = np.min(per_branch, axis=0)
-    assert np.mean(value <= reference + 1e-6) >= 0.995
+    assert np.mean(value <= reference + 1e-9) >= 0.995
     np.testing.assert_array_equal(np.asarray(ck.branch_of(ROBOT, sol.q)), np.asarray(sol.branch))
 
 
@@ -242,3 +242,112 @@ def test_profile_keeps_a_paper_path_inside_the_limits():
     dt = float(profile.times[1] - profile.times[0])
     fd = (q[2:] - q[:-2]) / (2 * dt)
     np.testing.assert_allclose(np.asarray(profile.q_dot)[1:-1], fd, atol=0.02)
+
+
+# --- solve: nearest, any, gradients -------------------------------------------------------------
+
+
+def test_nearest_to_an_in_limit_configuration_is_itself():
+    q = random_q(ROBOT, 300, seed=21)
+    T = ck.fk(ROBOT, q)
+    sol = ck.solve(ROBOT, T, ck.objectives.Nearest(q))
+    assert np.all(np.asarray(sol.ok))
+    np.testing.assert_allclose(np.asarray(sol.q), q, atol=1e-7)
+    assert np.asarray(sol.value).max() < 1e-12
+
+
+def test_nearest_finds_the_global_minimum_over_branches():
+    q = random_q(ROBOT, 150, seed=22)
+    T = ck.fk(ROBOT, q)
+    reference = q + np.random.default_rng(0).normal(0.0, 0.3, q.shape)
+    weights = np.random.default_rng(1).uniform(0.5, 2.0, q.shape)
+    objective = ck.objectives.Nearest(reference, weights)
+    sol = ck.solve(ROBOT, T, objective)
+    brute = np.min([_reference_minimum(ROBOT, T, objective, b)[0] for b in range(8)], axis=0)
+    assert np.mean(np.asarray(sol.value) <= brute + 1e-9) >= 0.99
+    np.testing.assert_allclose(
+        np.asarray(sol.value),
+        np.sum(weights * (np.asarray(sol.q) - reference) ** 2, axis=-1),
+        rtol=1e-12,
+    )
+
+
+def test_any_solution_is_the_middle_of_the_widest_interval():
+    T = _poses(300, seed=23)
+    sol = ck.solve(ROBOT, T, None)
+    assert np.all(np.asarray(sol.ok))
+    q = np.asarray(sol.q)
+    assert np.all((q >= np.asarray(ROBOT.q_min)) & (q <= np.asarray(ROBOT.q_max)))
+    np.testing.assert_allclose(np.asarray(ck.fk(ROBOT, sol.q)), np.asarray(T), atol=1e-12)
+    widths, middles = [], []
+    for b in range(8):
+        iv = ck.feasible_swivel(ROBOT, T, b)
+        width = np.where(np.asarray(iv.valid), np.asarray(iv.hi - iv.lo), -1.0)
+        width = np.where(np.asarray(iv.whole)[:, None], 2 * np.pi, width)
+        k = np.argmax(width, axis=-1)
+        widths.append(np.take_along_axis(width, k[:, None], -1)[:, 0])
+        middles.append(0.5 * np.take_along_axis(np.asarray(iv.lo + iv.hi), k[:, None], -1)[:, 0])
+    widths, middles = np.array(widths), np.array(middles)
+    branch = np.argmax(widths, axis=0)
+    unique = np.sort(widths, axis=0)[-2] < np.max(widths, axis=0) - 1e-9
+    np.testing.assert_array_equal(np.asarray(sol.branch)[unique], branch[unique])
+    expected = middles[branch, np.arange(len(branch))]
+    gap = np.abs((np.asarray(sol.swivel) - expected + np.pi) % (2 * np.pi) - np.pi)
+    assert gap[unique].max() < 1e-9
+    # value: the half-width, the swivel margin on either side.
+    np.testing.assert_allclose(np.asarray(sol.value)[unique], widths.max(0)[unique] / 2, atol=1e-9)
+
+
+def test_every_mode_flags_unreachable_poses_and_stays_finite():
+    T = np.array(_poses(4, seed=24))
+    T[:2, :3, 3] *= 5.0
+    q = random_q(ROBOT, 4, seed=24)
+    for objective in (ck.limit_cost, ck.objectives.Nearest(q), None):
+        sol = ck.solve(ROBOT, T, objective)
+        ok = np.asarray(sol.ok)
+        assert not ok[:2].any() and ok[2:].all()
+        assert np.all(np.asarray(sol.status)[:2] & int(ck.Status.NO_FEASIBLE_SOLUTION))
+        assert np.all(np.isfinite(np.asarray(sol.q)))
+
+
+def test_gradient_of_solve_matches_finite_differences():
+    pose = jnp.asarray(_poses(1, seed=25)[0])
+    reference = jnp.asarray(random_q(ROBOT, 1, seed=26)[0])
+    for objective in (ck.limit_cost, ck.objectives.Nearest(reference), None):
+
+        def scalar(p, objective=objective):
+            return jnp.sum(jnp.sin(ck.solve(ROBOT, pose.at[:3, 3].add(p), objective).q))
+
+        g = np.asarray(jax.grad(scalar)(jnp.zeros(3)))
+        h = 1e-6
+        moved = np.repeat(np.asarray(pose)[None], 6, axis=0)
+        moved[:, :3, 3] += np.concatenate([np.eye(3), -np.eye(3)]) * h
+        if isinstance(objective, ck.objectives.Nearest):
+            objective = ck.objectives.Nearest(jnp.broadcast_to(reference, (6, 7)))
+        f = np.sum(np.sin(np.asarray(ck.solve(ROBOT, moved, objective).q)), axis=-1)
+        np.testing.assert_allclose(g, (f[:3] - f[3:]) / (2 * h), rtol=1e-3, atol=1e-3)
+
+
+def test_solve_batch_shapes_one_pose_and_float32():
+    T = _poses(6, seed=27)
+    flat = ck.solve(ROBOT, T)
+    shaped = ck.solve(ROBOT, np.asarray(T).reshape(2, 3, 4, 4))
+    assert shaped.q.shape == (2, 3, 7) and shaped.branch.shape == (2, 3)
+    np.testing.assert_allclose(np.asarray(shaped.q).reshape(6, 7), np.asarray(flat.q), atol=1e-12)
+    one = ck.solve(ROBOT, T[0])
+    assert one.q.shape == (7,)
+    np.testing.assert_allclose(np.asarray(one.q), np.asarray(flat.q)[0], atol=1e-12)
+    single = ck.solve(ROBOT, jnp.asarray(T, jnp.float32))
+    assert single.q.dtype == jnp.float32 and np.all(np.asarray(single.ok))
+
+
+def test_nearest_checks_its_reference():
+    T = _poses(3, seed=28)
+    with pytest.raises(ValueError, match="reference"):
+        ck.solve(ROBOT, T, ck.objectives.Nearest(np.zeros((2, 7))))
+    with pytest.raises(ValueError):
+        ck.objectives.Nearest(np.zeros(6))
+    with pytest.raises(ValueError):
+        ck.objectives.Nearest(np.full(7, np.nan))
+    with pytest.raises(ValueError):
+        ck.objectives.Nearest(np.zeros(7), weights=-np.ones(7))

@@ -1,5 +1,6 @@
 """cobot-ik: inverse kinematics of 7-DOF SRS arms (the KUKA LBR iiwa and the like) in JAX."""
 
+from . import closed_form as closed_form
 from . import objectives as objectives
 from . import paper as paper
 from .analytic import branch_of as branch_of
@@ -7,6 +8,8 @@ from .analytic import ik as ik
 from .analytic import ik_all as ik_all
 from .analytic import swivel_of as swivel_of
 from .batching import solve_in_chunks as solve_in_chunks
+from .closed_form import SwivelForm as SwivelForm
+from .closed_form import swivel_form as swivel_form
 from .feasible import SwivelIntervals as SwivelIntervals
 from .feasible import feasible_swivel as feasible_swivel
 from .kinematics import dh_angles as dh_angles

@@ -272,6 +272,19 @@ def read_poses(path: str) -> np.ndarray:
     return check_poses(_poses_of_columns(p, cols, rows), str(p), rows)
 
 
+def read_joints(path: str, n: int) -> np.ndarray:
+    """Joint angles `(n, 7)` float64 (rad) from a .npy file (the seeds of `cobot-ik solve
+    --seed`), checked: the shape, one row per pose, finite."""
+    p, _ = _existing(path, (".npy",), "seeds")
+    q = _float_array(_load(p), str(p))
+    if q.shape != (n, 7):
+        raise InputError(f"{p}: seeds must have shape ({n}, 7), one row per pose; got {q.shape}.")
+    bad = ~np.isfinite(q).all(axis=1)
+    if bad.any():
+        raise InputError(f"{p}: row {int(np.argmax(bad))} is not finite.")
+    return q
+
+
 def read_path(path: str) -> tuple[np.ndarray, np.ndarray]:
     """A sampled path: times `(n,)` s, strictly increasing, and poses `(n, 4, 4)`, n >= 2,
     from a .csv file (columns t, x, y, z and an orientation) or an .npz file (arrays t, T)."""

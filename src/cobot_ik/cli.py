@@ -1,6 +1,7 @@
 """The `cobot-ik` command line.
 
-    cobot-ik solve POSES [--swivel θ [--branch B] | --objective NAME] [--robot R] -o OUT
+    cobot-ik solve POSES [--swivel θ [--branch B] | --objective NAME | --seed SEEDS]
+                   [--robot R] -o OUT
     cobot-ik track PATH [--swivel θ0] [--branch B] [--dt DT] [--robot R] -o OUT
     cobot-ik demo [--robot NAME] [--n N] [--seed S] [--paths P] [--out DIR]
 
@@ -70,6 +71,8 @@ examples:
   cobot-ik solve poses.npy --robot iiwa14 -o q.npy
   cobot-ik solve poses.csv --swivel 0.5 --branch 2 -o q.csv
   cobot-ik solve poses.csv --objective barrier --robot my_arm.toml -o q.csv
+  cobot-ik solve poses.npy --seed current.npy -o q.npy       # nearest to (N, 7) seeds
+  cobot-ik solve poses.npy --objective any -o q.npy          # any in-limit answer, fastest
 
 Compilation takes a few seconds for --swivel and about half a minute for the search; set
 JAX_COMPILATION_CACHE_DIR to a directory to keep compiled programs between runs.
@@ -107,6 +110,7 @@ OBJECTIVES = {
     "elbow-singularity": "nearness to a stretched or folded elbow (sin t4 = 0)",
     "wrist-singularity": "nearness to sin t6 = 0",
     "elbow-up": "the elbow above the shoulder-wrist line (ElbowPreference())",
+    "any": "none: the middle of the widest feasible swivel interval (objective=None), fastest",
 }
 
 NULL_SPACE = ("joint-limits", "manipulability")
@@ -134,6 +138,7 @@ def _objective(name: str):
         "elbow-singularity": lambda: singularity[1],
         "wrist-singularity": lambda: singularity[2],
         "elbow-up": o.ElbowPreference,
+        "any": lambda: None,
     }[name]()
 
 
@@ -167,6 +172,7 @@ def run_solve(args) -> int:
     out = _io.check_output(args.out, (".npy", ".csv"))
     robot = _io.load_robot(args.robot)
     T = _io.read_poses(args.poses)
+    seeds = None if args.seed is None else _io.read_joints(args.seed, len(T))
 
     jax.config.update("jax_enable_x64", True)
     import numpy as np
@@ -182,6 +188,13 @@ def run_solve(args) -> int:
             return analytic.ik(robot, T, theta, branch)
 
         chunk, what = args.chunk or IK_CHUNK, f"ik at swivel {theta:g} rad, branch {branch}"
+    elif args.seed is not None:
+        from .objectives import Nearest
+
+        def fn(T, seed):
+            return swivel.solve(robot, T, Nearest(seed))
+
+        chunk, what = args.chunk or SOLVE_CHUNK, f"solve nearest to the seeds of {args.seed}"
     else:
         objective = _objective(args.objective)
 
@@ -190,7 +203,8 @@ def run_solve(args) -> int:
 
         chunk, what = args.chunk or SOLVE_CHUNK, f"solve by the {args.objective} objective"
     bar = _progress(args, desc="cobot-ik solve", unit="pose")
-    sol = solve_in_chunks(fn, T, chunk=chunk, progress=bar)
+    inputs = (T,) if seeds is None else (T, seeds)
+    sol = solve_in_chunks(fn, *inputs, chunk=chunk, progress=bar)
     if args.swivel is not None:
         swivels, branches = np.full(n, theta), np.full(n, branch, np.int32)
     else:
@@ -397,6 +411,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="minimise this objective over swivel angles and branches: "
         + ", ".join(OBJECTIVES)
         + " (default limit; see below)",
+    )
+    mode.add_argument(
+        "--seed",
+        metavar="SEEDS",
+        default=None,
+        help="a .npy file of (N, 7) joint angles (rad), one row per pose: the in-limit"
+        " solution nearest to each (objectives.Nearest; for a motion planner's current state)",
     )
     p.add_argument(
         "--branch",

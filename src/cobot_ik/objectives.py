@@ -9,8 +9,8 @@ them work under `jax.jit`, `jax.vmap` and `jax.grad`, also with `robot` a traced
 Plain functions: `limit_cost`, `wrist_manipulability_cost`, `manipulability_cost`,
 `shoulder_singularity_cost`, `elbow_singularity_cost`, `wrist_singularity_cost`.
 Objectives with parameters are frozen dataclasses registered as pytrees (their numbers are
-leaves): `LimitBarrier`, `ElbowPreference`, `ElbowHeight`, `SphereObstacles`; `weighted_sum`
-combines any of them into a `WeightedSum`. Plain measures: `singularity_distances`,
+leaves): `LimitBarrier`, `Nearest`, `ElbowPreference`, `ElbowHeight`, `SphereObstacles`;
+`weighted_sum` combines any of them into a `WeightedSum`. Plain measures: `singularity_distances`,
 `clearance`.
 
 Parameters given as Python numbers or NumPy arrays are checked on construction (`ValueError`
@@ -27,6 +27,7 @@ import dataclasses
 import functools
 import itertools
 from collections.abc import Callable
+from typing import ClassVar
 
 import jax
 import jax.numpy as jnp
@@ -41,12 +42,14 @@ __all__ = [
     "ElbowHeight",
     "ElbowPreference",
     "LimitBarrier",
+    "Nearest",
     "SphereObstacles",
     "WeightedSum",
     "clearance",
     "elbow_singularity_cost",
     "limit_cost",
     "manipulability_cost",
+    "of_joints",
     "shoulder_singularity_cost",
     "singularity_distances",
     "weighted_sum",
@@ -80,12 +83,34 @@ def _param(x, dtype) -> jax.Array:
     return jnp.asarray(x, dtype)
 
 
-def _normalised_joints(robot: Robot, q: jax.Array) -> jax.Array:
-    """`(q - mid) / half_range`, 0 for a joint with `q_min = q_max` (no division by zero)."""
-    mid = 0.5 * (robot.q_min + robot.q_max)
-    half = 0.5 * (robot.q_max - robot.q_min)
+def _normalised(robot: Robot, q: jax.Array, j: int) -> jax.Array:
+    """`(q - mid) / half_range` of joint j, 0 for a joint with `q_min = q_max` (no division by
+    zero)."""
+    q_min, q_max = robot.q_min[..., j], robot.q_max[..., j]
+    mid = 0.5 * (q_min + q_max)
+    half = 0.5 * (q_max - q_min)
     locked = half <= 0
     return jnp.where(locked, 0, (q - mid) / jnp.where(locked, 1, half))
+
+
+def unstack_joints(q: jax.Array) -> list:
+    """`q (..., 7)` as seven arrays `(...)` (struct of arrays)."""
+    return [q[..., j] for j in range(7)]
+
+
+def of_joints(objective, robot: Robot, joints: list) -> jax.Array:
+    """`objective(robot, q)` for `q` given as seven arrays of one shape (struct of arrays).
+
+    An objective with an `of_joints(robot, joints)` method (the separable ones here:
+    `limit_cost`, `LimitBarrier`, `Nearest`, and `WeightedSum`s of them) is evaluated on the
+    arrays as they are; any other on them stacked into `(..., 7)`. The first is what makes
+    the search over swivel angles fast: XLA's CPU loops over a minor axis of 7 stacked values
+    ran 17x slower than the seven separate arrays (measured on the development machine).
+    """
+    direct = getattr(objective, "of_joints", None)
+    if direct is not None:
+        return direct(robot, joints)
+    return objective(robot, jnp.stack(jnp.broadcast_arrays(*joints), axis=-1))
 
 
 def _world_point(robot: Robot, p: v.Vec) -> v.Vec:
@@ -120,10 +145,17 @@ def _gram_det3(cols) -> jax.Array:
 # --- joint limits -----------------------------------------------------------------------------
 
 
+def _limit_cost_of_joints(robot: Robot, joints: list) -> jax.Array:
+    total = 0.0
+    for j, q in enumerate(joints):
+        x = _normalised(robot, q, j)
+        total = total + x * x
+    return total
+
+
 @jax.jit
 def _limit_cost(robot: Robot, q: jax.Array) -> jax.Array:
-    x = _normalised_joints(robot, q)
-    return jnp.sum(x * x, axis=-1)
+    return _limit_cost_of_joints(robot, unstack_joints(q))
 
 
 def limit_cost(robot: Robot, q) -> jax.Array:
@@ -144,6 +176,9 @@ def limit_cost(robot: Robot, q) -> jax.Array:
     return _limit_cost(robot, q)
 
 
+limit_cost.of_joints = _limit_cost_of_joints  # see `of_joints`
+
+
 def _barrier_phi(h, delta) -> jax.Array:
     """The barrier profile of `LimitBarrier` for the band depth `h >= 0` (see there)."""
     hc = jnp.minimum(h, 1)
@@ -155,13 +190,20 @@ def _barrier_phi(h, delta) -> jax.Array:
     return inside + beyond * (slope + 0.5 * curvature * beyond)
 
 
+def _limit_barrier_of_joints(barrier: LimitBarrier, robot: Robot, joints: list) -> jax.Array:
+    dtype = joints[0].dtype
+    margin = jnp.maximum(_param(barrier.margin, dtype), jnp.finfo(dtype).tiny)
+    delta = jnp.maximum(_param(barrier.delta, dtype), jnp.finfo(dtype).eps)
+    total = 0.0
+    for j, q in enumerate(joints):
+        h = jnp.maximum(jnp.abs(_normalised(robot, q, j)) - (1 - margin), 0) / margin
+        total = total + _barrier_phi(h, delta)
+    return total
+
+
 @jax.jit
 def _limit_barrier(barrier: LimitBarrier, robot: Robot, q: jax.Array) -> jax.Array:
-    margin = jnp.maximum(_param(barrier.margin, q.dtype), jnp.finfo(q.dtype).tiny)
-    delta = jnp.maximum(_param(barrier.delta, q.dtype), jnp.finfo(q.dtype).eps)
-    x = _normalised_joints(robot, q)
-    h = jnp.maximum(jnp.abs(x) - (1 - margin), 0) / margin
-    return jnp.sum(_barrier_phi(h, delta), axis=-1)
+    return _limit_barrier_of_joints(barrier, robot, unstack_joints(q))
 
 
 @jax.tree_util.register_dataclass
@@ -205,6 +247,84 @@ class LimitBarrier:
     def __call__(self, robot: Robot, q) -> jax.Array:
         robot, q = _prepare(robot, q)
         return _limit_barrier(self, robot, q)
+
+    def of_joints(self, robot: Robot, joints: list) -> jax.Array:
+        """The cost of seven joint arrays (see `objectives.of_joints`)."""
+        return _limit_barrier_of_joints(self, robot, joints)
+
+
+# --- the nearest configuration --------------------------------------------------------------
+
+
+def _nearest_of_joints(obj: Nearest, joints: list) -> jax.Array:
+    dtype = joints[0].dtype
+    reference = _param(obj.reference, dtype)
+    weights = None if obj.weights is None else _param(obj.weights, dtype)
+    total = 0.0
+    for j, q in enumerate(joints):
+        d = q - reference[..., j]
+        total = total + (d * d if weights is None else weights[..., j] * d * d)
+    return total
+
+
+@jax.jit
+def _nearest(obj: Nearest, q: jax.Array) -> jax.Array:
+    return _nearest_of_joints(obj, unstack_joints(q))
+
+
+def _joint_array(x, name: str, least=None) -> np.ndarray:
+    """A user's `(..., 7)` array of numbers, checked (`ValueError` naming it)."""
+    try:
+        x = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"Nearest {name} must be an array of numbers.") from err
+    if x.ndim < 1 or x.shape[-1] != 7:
+        raise ValueError(f"Nearest {name} must have shape (..., 7), got {x.shape}.")
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"Nearest {name} must be finite (found NaN or inf).")
+    if least is not None and np.any(x < least):
+        raise ValueError(f"Nearest {name} must be >= {least}, got {x}.")
+    return x
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True, eq=False)
+class Nearest:
+    """The nearest configuration to a reference (TRAC-IK's "Distance" mode; a pytree):
+
+        cost = Σ_i w_i (q_i - reference_i)²,
+
+    the joint values compared as they are, not modulo 2π (the limits make them unique). With
+    `solve(robot, T, Nearest(q_now))` the in-limit configuration reaching each pose nearest to
+    the current one, the call a motion planner makes.
+
+    Args:
+        reference: `(..., 7)` rad, robot convention: one per pose (its leading axes broadcast
+            with the batch of poses or configurations), or one for all.
+        weights: `(..., 7)`, >= 0 (rad⁻²), broadcast likewise; default None: all 1.
+
+    Call as `nearest(robot, q)`: `q (..., 7)` rad -> `(...)`, rad² (weighted).
+    """
+
+    reference: jax.Array | np.ndarray
+    weights: jax.Array | np.ndarray | None = None
+    per_pose_fields: ClassVar[tuple[str, ...]] = ("reference", "weights")
+    """Fields that carry the batch axes of the poses (`(..., 7)` each): `solve` cuts them into
+    its chunks with the poses."""
+
+    def __post_init__(self) -> None:
+        if _given(self.reference):
+            object.__setattr__(self, "reference", _joint_array(self.reference, "reference"))
+        if self.weights is not None and _given(self.weights):
+            object.__setattr__(self, "weights", _joint_array(self.weights, "weights", 0.0))
+
+    def __call__(self, robot: Robot, q) -> jax.Array:
+        q = _checks.joints(q)
+        return _nearest(self, q)
+
+    def of_joints(self, robot: Robot, joints: list) -> jax.Array:
+        """The cost of seven joint arrays (see `objectives.of_joints`)."""
+        return _nearest_of_joints(self, joints)
 
 
 # --- manipulability ---------------------------------------------------------------------------
@@ -631,6 +751,14 @@ class WeightedSum:
         total = jnp.zeros(q.shape[:-1], q.dtype)
         for weight, term in zip(self.weights, self.terms, strict=True):
             total = total + _param(weight, q.dtype) * term(robot, q)
+        return total
+
+    def of_joints(self, robot: Robot, joints: list) -> jax.Array:
+        """The sum of seven joint arrays (see `objectives.of_joints`; each term as it can)."""
+        dtype = joints[0].dtype
+        total = 0.0
+        for weight, term in zip(self.weights, self.terms, strict=True):
+            total = total + _param(weight, dtype) * of_joints(term, robot, joints)
         return total
 
 

@@ -27,10 +27,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from .analytic import _ik_one_branch
+from .analytic import ik_one_branch
 from .objectives import LimitBarrier, limit_cost
 from .robot import Robot
-from .swivel import _join, _split
+from .swivel import join_objective, split_objective
 from .trajectory import _spline_eval, _spline_second_derivatives
 
 __all__ = ["SwivelProfile", "optimize_profile"]
@@ -88,7 +88,7 @@ def _grid_path(robot, path, branch, objective, barrier, times, barrier_weight, m
     turns faster than `max_speed` costs as much as an infeasible point."""
     ring = jnp.linspace(-jnp.pi, jnp.pi, _GRID, endpoint=False, dtype=times.dtype)
     poses = jax.vmap(path.pose)(times)
-    sol = _ik_one_branch(robot, poses[:, None], ring[None, :], branch)
+    sol = ik_one_branch(robot, poses[:, None], ring[None, :], branch)
     node = objective(robot, sol.q) + barrier_weight * barrier(robot, sol.q)
     node = node + jnp.where(sol.ok, 0, _INFEASIBLE)
     dt = times[1] - times[0]
@@ -118,7 +118,7 @@ def _grid_path(robot, path, branch, objective, barrier, times, barrier_weight, m
 
 
 def _profile(robot, path, branch, dynamic, key, knots, samples, steps, weights, optimizer):
-    objective = _join(dynamic, key)
+    objective = join_objective(dynamic, key)
     margin, barrier_weight, velocity_weight, max_speed = weights
     dtype = jnp.result_type(float)
     robot = robot.astype(dtype)
@@ -132,7 +132,7 @@ def _profile(robot, path, branch, dynamic, key, knots, samples, steps, weights, 
 
         def at(t):
             theta = _spline_eval(knot_times, values, second, t)
-            sol = _ik_one_branch(robot, path.pose(t), theta, branch)
+            sol = ik_one_branch(robot, path.pose(t), theta, branch)
             return sol.q, (theta, sol.ok)
 
         def with_rate(t):
@@ -227,7 +227,7 @@ def optimize_profile(
     if np.ndim(path.duration) != 0:
         raise ValueError("optimize_profile takes one path (a scalar duration); vmap for more.")
     optimizer = _default_profile_optimizer(steps) if optimizer is None else optimizer
-    dynamic, key = _split(objective)
+    dynamic, key = split_objective(objective)
     weights = (float(margin), float(barrier_weight), float(velocity_weight), float(max_speed))
     return _profile_jit(
         robot,

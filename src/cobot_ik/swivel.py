@@ -1,71 +1,64 @@
-"""Choosing the swivel angle: dense grids, gradient descent with optax, and the full solve.
+"""Choosing the swivel angle: the global solve over all branches, one branch, and dense grids.
 
 The analytic IK leaves one free parameter per branch, the swivel angle θ (see `analytic`). For
-an objective `f(robot, q)` (see `objectives`) and a pose `T`, this module minimises
-`F(θ) = f(robot, ik(robot, T, θ, branch).q)` over the part of the circle where the IK is
-feasible, which `feasible_swivel` gives exactly:
+an objective `f(robot, q)` (see `objectives`) and a pose `T`, `solve` minimises
+`F_b(θ) = f(robot, ik(robot, T, θ, b).q)` over the eight branches b and the part of the circle
+where the IK is feasible, which `feasible_swivel` gives exactly; `optimize_swivel` does the same
+on one given branch. Both run on the closed form of every joint in θ (`closed_form`): the limit
+roots, the objective on a dense ring of angles and at the middle of every arc between roots for
+all branches from one evaluation, and a safeguarded Newton polish of the best starts with
+closed-form derivatives, projected onto the exact feasible interval (`_search`). The answer is
+then the analytic IK at the angle and branch found, so it is as exact as `ik`.
 
-1. a grid of `grid` swivel angles, each projected onto the nearest feasible interval, is
-   evaluated in one batched IK; its local minima (on the circle) are the starting points, the
-   `restarts` lowest of them, and four more: the swivel angles nearest to the elbow-on-axis
-   and to the wrist singularity (closed form), where q1 and q3 (q5 and q7) turn fast with θ
-   and an objective of q can have a minimum too sharp for any grid;
-2. from each start, `steps` of an optax optimizer run on θ, projected back onto the start's
-   interval after every step (projected gradient descent: the constraint is met exactly, and
-   an optimum on the boundary of the feasible set is reached exactly);
-3. four safeguarded Newton steps polish every result (exact second derivative by
-   forward-over-reverse autodiff; the step at full, 1/4, 1/16 and 1/64 length tried at once,
-   projected, the best kept only where the objective decreases);
-4. the best result over the restarts (and over the branches, in `solve`) is returned.
-
-Where no θ is feasible, the same descent runs on the whole circle with `F` plus a quadratic
-penalty on the limit violation, and `ok` is False.
+With `objective=None`, `solve` returns any in-limit configuration: the middle of the widest
+feasible interval over the eight branches (the largest swivel margin), from the limit roots
+alone, without an objective.
 
 Gradients of the result with respect to the pose (and the robot, and the objective's numbers)
-are by implicit differentiation of the optimum, not through the steps: at an interior optimum
+are by implicit differentiation of the optimum, not through the search: at an interior optimum
 `dθ*/dT = -F_θT / F_θθ`, at an optimum on an interval end the derivative of that end (a
 closed-form root, see `feasible`). Both are exact at an exact optimum.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
-from . import _checks
-from ._chunk import aligned_call
-from .analytic import _ik_one_branch
-from .feasible import SwivelIntervals, _feasible, _near_singular_swivels
+from . import _checks, _search
+from . import _vec as v
+from ._chunk import aligned_call, map_in_chunks
+from ._srs import PI, wrap
+from .analytic import ik_one_branch
+from .closed_form import coefficients
+from .feasible import arc_states, arcs, branch_states, reached, run_ends, runs
 from .objectives import limit_cost
-from .robot import Robot, batch_shape
+from .robot import Robot
 from .status import Status
 
 __all__ = [
     "DEFAULT_GRID",
+    "DEFAULT_RESTARTS",
     "DEFAULT_STEPS",
     "Solution",
     "SwivelGrid",
     "SwivelOptimum",
-    "default_optimizer",
     "optimize_swivel",
     "solve",
     "swivel_grid",
 ]
 
-_PI = float(np.pi)
-DEFAULT_GRID = 64
-"""Swivel angles of the coarse grid that seeds the descent (5.6° apart)."""
-DEFAULT_STEPS = 30
-"""Optimizer steps from each start."""
-_NEWTON_STEPS = 4
-_MAX_STEP = 0.05  # rad
-_HALVINGS = 0.25 ** np.arange(4)
-_PENALTY = 100.0  # weight of the squared (normalised) limit violation where nothing is feasible
+DEFAULT_GRID = 48
+"""Swivel angles of the ring the search evaluates (7.5° apart), besides the arc middles."""
+DEFAULT_RESTARTS = 3
+"""Starts polished by Newton steps (over all branches together)."""
+DEFAULT_STEPS = 8
+"""Newton steps from each start."""
 
 
 class SwivelGrid(NamedTuple):
@@ -88,9 +81,9 @@ class SwivelOptimum(NamedTuple):
     """`optimize_swivel`'s result.
 
     Attributes:
-        swivel: `(...)` the optimal swivel angle, rad.
+        swivel: `(...)` the optimal swivel angle, rad, in (-π, π].
         q: `(..., 7)` the IK solution at it, rad.
-        value: `(...)` the objective at `q` (without penalty).
+        value: `(...)` the objective at `q`.
         ok: `(...)` bool: the pose is reached inside the limits (False only where no swivel
             angle of the branch is feasible).
         status: `(...)` int32 `Status` flags of the IK at `swivel`.
@@ -110,10 +103,11 @@ class Solution(NamedTuple):
         q: `(..., 7)` joint angles, rad.
         ok: `(...)` bool: `q` reaches the pose inside the limits.
         status: `(...)` int32 `Status` flags; `NO_FEASIBLE_SOLUTION` where no branch and no
-            swivel angle is feasible (then `q` is the least infeasible candidate).
-        swivel: `(...)` its swivel angle, rad.
+            swivel angle is feasible (then `q` is the candidate of least limit violation).
+        swivel: `(...)` its swivel angle, rad, in (-π, π].
         branch: `(...)` int32 its branch, 0..7.
-        value: `(...)` the objective at `q`.
+        value: `(...)` the objective at `q`; with `objective=None` the swivel margin, half the
+            width of the feasible interval (rad; π for the whole circle).
     """
 
     q: jax.Array
@@ -124,14 +118,6 @@ class Solution(NamedTuple):
     value: jax.Array
 
 
-@functools.lru_cache(maxsize=16)
-def default_optimizer(steps: int = DEFAULT_STEPS) -> optax.GradientTransformation:
-    """The default optimizer: Adam with a cosine-decayed learning rate, 0.02 rad to 0 over
-    `steps` (one grid spacing of `DEFAULT_GRID` is 0.098 rad). Cached, so that repeated calls
-    reuse the compiled solver."""
-    return optax.adam(optax.cosine_decay_schedule(0.02, max(steps, 1)))
-
-
 # --- objectives as jit arguments ----------------------------------------------------------------
 
 
@@ -139,7 +125,7 @@ def _is_dynamic(leaf) -> bool:
     return isinstance(leaf, jax.Array | np.ndarray | float | int) and not isinstance(leaf, bool)
 
 
-def _split(objective):
+def split_objective(objective):
     """`(dynamic leaves, static key)` of an objective pytree: numbers are traced, anything else
     (plain functions) is part of the static key."""
     leaves, treedef = jax.tree.flatten(objective)
@@ -148,215 +134,322 @@ def _split(objective):
     return dynamic, (treedef, static)
 
 
-def _join(dynamic, key):
+def join_objective(dynamic, key):
+    """The objective of `split_objective`'s parts."""
     treedef, static = key
     leaves = [s if d is None else d for d, s in zip(dynamic, static, strict=True)]
     return jax.tree.unflatten(treedef, leaves)
 
 
-# --- the pieces -------------------------------------------------------------------------------
+def _per_pose(objective, batch: tuple):
+    """`(leaves, rebuild)` for the fields of `objective` (or of the terms of a `WeightedSum`)
+    named by their class's `per_pose_fields`, each broadcast to `batch + (7,)`; `()` if none.
+
+    `rebuild(leaves)` is the objective with those fields replaced (for a chunk of poses)."""
+    places = []
+
+    def collect(obj, path):
+        names = getattr(type(obj), "per_pose_fields", ())
+        for name in names:
+            if getattr(obj, name) is not None:
+                places.append((path, name, getattr(obj, name)))
+        for i, term in enumerate(getattr(obj, "terms", ()) if not names else ()):
+            collect(term, (*path, i))
+
+    collect(objective, ())
+    if not places:
+        return ()
+    leaves = []
+    for _, name, value in places:
+        value = jnp.asarray(value)
+        if _checks.is_concrete(value) and not np.all(np.isfinite(np.asarray(value))):
+            raise ValueError(f"objective {name} must be finite (found NaN or inf).")
+        try:
+            leaves.append(jnp.broadcast_to(value, (*batch, 7)))
+        except ValueError as err:
+            raise ValueError(
+                f"objective {name} of shape {value.shape} does not broadcast with the poses'"
+                f" batch shape {batch} (it must be (..., 7))."
+            ) from err
+
+    def rebuild(new):
+        def replace(obj, path):
+            changes = {n: x for (p, n, _), x in zip(places, new, strict=True) if p == path}
+            if getattr(type(obj), "per_pose_fields", ()):
+                return dataclasses.replace(obj, **changes) if changes else obj
+            terms = getattr(obj, "terms", None)
+            if terms is None:
+                return obj
+            return dataclasses.replace(
+                obj, terms=tuple(replace(t, (*path, i)) for i, t in enumerate(terms))
+            )
+
+        return replace(objective, ())
+
+    return tuple(leaves), rebuild
 
 
-def _violation(robot: Robot, q: jax.Array) -> jax.Array:
-    """Σ of the squared limit violations, each relative to the half range."""
-    half = jnp.maximum(0.5 * (robot.q_max - robot.q_min), 1e-3)
-    over = jnp.maximum(q - robot.q_max, 0) + jnp.maximum(robot.q_min - q, 0)
-    return jnp.sum((over / half) ** 2, axis=-1)
+# --- the implicit derivative of the optimum -----------------------------------------------------
 
 
-def _projection(theta: jax.Array, iv: SwivelIntervals):
-    """Nearest feasible angle to `theta (..., G)` and the index of its interval `(..., G)`.
+def _end_tangent(robot, T, theta, branch, d_robot, d_T):
+    """The derivative of an interval end `theta` (where a joint of `branch` sits on a limit)
+    along the tangents of the robot and the poses: `-q̇_j / (∂q_j/∂θ)` for that joint j (the
+    implicit function theorem on `q_j(θ, x) = limit`)."""
 
-    The angle is returned inside `[lo, hi]` of that interval (not wrapped). Where nothing is
-    feasible `theta` is returned unchanged (index 0)."""
-    lo, hi = iv.lo[..., None, :], iv.hi[..., None, :]
-    offset = jnp.mod(theta[..., None] - lo, 2 * _PI)
-    length = hi - lo
-    past_end, before_start = offset - length, 2 * _PI - offset
-    dist = jnp.where(offset <= length, 0, jnp.minimum(past_end, before_start))
-    dist = jnp.where(iv.valid[..., None, :], dist, jnp.inf)
-    k = jnp.argmin(dist, axis=-1)
+    def q_of(robot, T, t):
+        return ik_one_branch(robot, T, t, branch).q
 
-    def pick(x):
-        return jnp.take_along_axis(x, k[..., None], axis=-1)[..., 0]
-
-    offset_k, length_k = pick(offset), pick(length)
-    lo_k, hi_k = pick(jnp.broadcast_to(lo, offset.shape)), pick(jnp.broadcast_to(hi, offset.shape))
-    inside = offset_k <= length_k
-    proj = jnp.where(
-        inside, lo_k + offset_k, jnp.where(pick(past_end) <= pick(before_start), hi_k, lo_k)
-    )
-    return jnp.where(iv.empty[..., None], theta, proj), k
+    q, dq = jax.jvp(lambda t: q_of(robot, T, t), (theta,), (jnp.ones_like(theta),))
+    _, q_dot = jax.jvp(lambda r, x: q_of(r, x, theta), (robot, T), (d_robot, d_T))
+    gap = jnp.minimum(jnp.abs(q - robot.q_min), jnp.abs(q - robot.q_max))
+    j = jnp.argmin(gap, axis=-1)[..., None]
+    slope = jnp.take_along_axis(dq, j, axis=-1)[..., 0]
+    moved = jnp.take_along_axis(q_dot, j, axis=-1)[..., 0]
+    steep = jnp.abs(slope) > 64 * jnp.finfo(theta.dtype).eps
+    return jnp.where(steep, -moved / jnp.where(steep, slope, 1), 0)
 
 
-def _bounds(iv: SwivelIntervals, k: jax.Array):
-    """`(lo, hi)` of interval `k (..., R)`; ±inf for the whole circle or no feasible set."""
-    lo = jnp.take_along_axis(iv.lo, k, axis=-1)
-    hi = jnp.take_along_axis(iv.hi, k, axis=-1)
-    free = (iv.whole | iv.empty)[..., None]
-    return jnp.where(free, -jnp.inf, lo), jnp.where(free, jnp.inf, hi)
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _optimum(key, found: _search.Found, robot: Robot, T, dynamic):
+    """`found.swivel`, differentiable in the robot, the poses and the objective's numbers:
+    the implicit derivative of the optimum (see the module doc)."""
+    return found.swivel
 
 
-def _lowest_local_minima(values: jax.Array, restarts: int):
-    """Indices `(..., restarts)` of the lowest local minima of `values (..., G)` on the circle
-    (then of the lowest other points, if there are fewer minima)."""
-    left, right = jnp.roll(values, 1, axis=-1), jnp.roll(values, -1, axis=-1)
-    is_min = (values <= left) & (values <= right)
-    spread = jnp.max(values, axis=-1, keepdims=True) - jnp.min(values, axis=-1, keepdims=True)
-    key = jnp.where(is_min, values, values + spread + 1)
-    return jax.lax.top_k(-key, restarts)[1]
-
-
-def _penalised(robot, T, branch, objective, feasible, theta):
-    """`F(θ)`: the objective at `ik(T, θ, branch)`, plus the limit-violation penalty where no
-    θ is feasible. `theta (..., R)` for `T (..., 4, 4)`."""
-    sol = _ik_one_branch(robot, T[..., None, :, :], theta, branch[..., None])
-    cost = objective(robot, sol.q)
-    return jnp.where(feasible[..., None], cost, cost + _PENALTY * _violation(robot, sol.q))
-
-
-def _optimize(robot, T, branch, dynamic, key, restarts, steps, grid, optimizer):
-    """The batched optimisation behind `optimize_swivel` and `solve` (see the module doc)."""
-    objective = _join(dynamic, key)
-    robot = robot.astype(T.dtype)
-    iv = _feasible(robot, T, branch)
-    theta, curvature, lo, hi = _search(
-        key, restarts, steps, grid, optimizer, robot, T, branch, dynamic, iv
-    )
-    penalised = functools.partial(_penalised, branch=branch, feasible=~iv.empty)
-    theta = _implicit(penalised, robot, T, objective, iv, theta, curvature, lo, hi)
-    sol = _ik_one_branch(robot, T[..., None, :, :], theta, branch[..., None])
-    # Rounding can leave a joint 1e-16 rad past a limit at an interval end: clamp it (FK moves
-    # by as little).
-    q = jnp.where(sol.ok[..., None], jnp.clip(sol.q, robot.q_min, robot.q_max), sol.q)
-    sol = sol._replace(q=q)
-    value = objective(robot, sol.q)
-    return SwivelOptimum(
-        theta[..., 0], sol.q[..., 0, :], value[..., 0], sol.ok[..., 0], sol.status[..., 0]
-    )
-
-
-@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1, 2, 3, 4))
-def _search(key, restarts, steps, grid, optimizer, robot, T, branch, dynamic, iv):
-    """Steps 1-4 of the module doc: `(theta, F_θθ, lo, hi)`, each `(..., 1)`, of the best start.
-
-    Not differentiated (its JVP is zero, so AD never traces the loops): the derivatives of the
-    optimum come from `_implicit`."""
-    objective = _join(dynamic, key)
-    feasible = ~iv.empty
-
-    def F(theta):
-        return _penalised(robot, T, branch, objective, feasible, theta)
-
-    def grad_F(theta):
-        g = jax.grad(lambda t: jnp.sum(F(t)))(theta)
-        return jnp.where(jnp.isfinite(g), g, 0)
-
-    # 1. Starts: the lowest local minima of the objective on a projected grid, and the angles
-    # nearest to the elbow-on-axis and wrist singularities: there q1, q3 (q5, q7) swing fast,
-    # and an objective of q can have a sharp minimum no grid resolves. (One IK for all.)
-    ring = jnp.linspace(-_PI, _PI, grid, endpoint=False, dtype=T.dtype)
-    ring = jnp.broadcast_to(ring, (*T.shape[:-2], grid))
-    starts = jnp.concatenate([ring, _near_singular_swivels(robot, T)], axis=-1)
-    starts, start_interval = _projection(starts, iv)
-    start_values = F(starts)
-    minima = _lowest_local_minima(start_values[..., :grid], restarts)
-    sharp = jnp.broadcast_to(grid + jnp.arange(4, dtype=minima.dtype), (*minima.shape[:-1], 4))
-    pick = jnp.concatenate([minima, sharp], axis=-1)
-    theta0 = jnp.take_along_axis(starts, pick, axis=-1)
-    value0 = jnp.take_along_axis(start_values, pick, axis=-1)
-    lo, hi = _bounds(iv, jnp.take_along_axis(start_interval, pick, axis=-1))
-
-    # 2. Projected descent from every start.
-    def step(_, carry):
-        theta, state = carry
-        updates, state = optimizer.update(grad_F(theta), state, theta)
-        theta_next = optax.apply_updates(theta, updates).astype(theta.dtype)
-        return jnp.clip(theta_next, lo, hi), state
-
-    theta, _ = jax.lax.fori_loop(0, steps, step, (theta0, optimizer.init(theta0)))
-    value = F(theta)
-    theta, value = jnp.where(value <= value0, theta, theta0), jnp.minimum(value, value0)
-
-    # 3. Newton polish: first-order steps stall a little short of a sharp minimum. A few
-    # safeguarded Newton steps (exact F'' by forward-over-reverse; the step, at most
-    # `_MAX_STEP`, tried at full, 1/4, 1/16 and 1/64 length, the best kept where it lowers F)
-    # finish the job.
-    def newton(_, carry):
-        theta, value = carry
-        g, curvature = jax.jvp(grad_F, (theta,), (jnp.ones_like(theta),))
-        full = jnp.where(curvature > 0, -g / jnp.where(curvature > 0, curvature, 1), -g)
-        full = jnp.clip(full, -_MAX_STEP, _MAX_STEP)
-        trials = jnp.clip(
-            theta[..., None] + full[..., None] * _HALVINGS.astype(theta.dtype),
-            lo[..., None],
-            hi[..., None],
-        )
-        values = jax.vmap(F, in_axes=-1, out_axes=-1)(trials)
-        best = jnp.argmin(values, axis=-1)[..., None]
-        trial, trial_value = (jnp.take_along_axis(x, best, -1)[..., 0] for x in (trials, values))
-        better = trial_value < value
-        return jnp.where(better, trial, theta), jnp.where(better, trial_value, value)
-
-    theta, value = jax.lax.fori_loop(0, _NEWTON_STEPS, newton, (theta, value))
-
-    # 4. The best start.
-    best = jnp.argmin(value, axis=-1)[..., None]
-    theta = jnp.take_along_axis(theta, best, axis=-1)
-    lo, hi = jnp.take_along_axis(lo, best, axis=-1), jnp.take_along_axis(hi, best, axis=-1)
-    _, curvature = jax.jvp(grad_F, (theta,), (jnp.ones_like(theta),))
-    return theta, curvature, lo, hi
-
-
-@_search.defjvp
-def _search_jvp(key, restarts, steps, grid, optimizer, primals, tangents):
-    out = _search(key, restarts, steps, grid, optimizer, *primals)
-    return out, tuple(jnp.zeros_like(x) for x in out)
-
-
-def _implicit(penalised, robot, T, objective, iv, theta, curvature, lo, hi):
-    """`theta (..., 1)` unchanged in value, with the derivative of the optimum: at an interval
-    end (where the projection holds it) that end's derivative, elsewhere `-F_θx / F_θθ` for
-    every input x (implicit function theorem on `F_θ(θ*, x) = 0`). `curvature` is F_θθ at
-    `theta`, computed without derivatives."""
-    theta = jax.lax.stop_gradient(theta)
-    # F_θ by forward mode in θ (each pose's F depends on its own θ only), carrying the
-    # derivatives with respect to robot, T and the objective: the caller's reverse pass is then
-    # reverse-over-forward, the cheap second order.
-    _, g = jax.jvp(
-        lambda t: penalised(robot, T, objective=objective, theta=t),
-        (theta,),
-        (jnp.ones_like(theta),),
-    )
+@_optimum.defjvp
+def _optimum_jvp(key, primals, tangents):
+    found, robot, T, dynamic = primals
+    _, d_robot, d_T, d_dynamic = tangents
+    theta = found.swivel
+    ones = jnp.ones_like(theta)
     tiny = 64 * float(jnp.finfo(theta.dtype).eps)
+
+    def slope(robot, T, dynamic, t):
+        """F_θ: the derivative along θ of the objective at the IK of the optimum's branch."""
+        objective = join_objective(dynamic, key)
+
+        def F(t):
+            return objective(robot, ik_one_branch(robot, T, t, found.branch).q)
+
+        return jax.jvp(F, (t,), (jnp.ones_like(t),))[1]
+
+    # Interior optimum: F_θ(θ*(x), x) = 0, so dθ* = -dF_θ / F_θθ.
+    _, g_dot = jax.jvp(
+        lambda r, x, d: slope(r, x, d, theta), (robot, T, dynamic), (d_robot, d_T, d_dynamic)
+    )
+    _, curvature = jax.jvp(lambda t: slope(robot, T, dynamic, t), (theta,), (ones,))
     convex = curvature > tiny
-    interior = theta - (g - jax.lax.stop_gradient(g)) / jnp.where(convex, curvature, jnp.inf)
-    interior = jnp.where(jnp.isfinite(interior), interior, theta)
-    # The live ends of the interval the optimum lies in (the same intervals, differentiable).
-    k = jnp.argmin(jnp.abs(jax.lax.stop_gradient(iv.lo)[..., None, :] - lo[..., None]), axis=-1)
-    live_lo = jnp.take_along_axis(iv.lo, k, axis=-1)
-    k = jnp.argmin(jnp.abs(jax.lax.stop_gradient(iv.hi)[..., None, :] - hi[..., None]), axis=-1)
-    live_hi = jnp.take_along_axis(iv.hi, k, axis=-1)
-    at_lo = theta <= lo + tiny
-    at_hi = theta >= hi - tiny
-    moved = lambda end: theta + (end - jax.lax.stop_gradient(end))  # noqa: E731
-    return jnp.where(at_lo, moved(live_lo), jnp.where(at_hi, moved(live_hi), interior))
+    interior = jnp.where(convex, -g_dot / jnp.where(convex, curvature, 1), 0)
+    # On an interval end the limit holds it: the end's own derivative.
+    at_end = (theta <= found.lo + tiny) | (theta >= found.hi - tiny)
+    end = _end_tangent(robot, T, theta, found.branch, d_robot, d_T)
+    dot = jnp.where(at_end, end, interior)
+    # (The mask depends on primal values only: a tangent cannot select, or grad would fail.)
+    return theta, jnp.where(found.feasible, dot, 0)
 
 
-_optimize_jit = jax.jit(_optimize, static_argnums=(4, 5, 6, 7, 8))
+def _answer(robot, T, key, dynamic, found: _search.Found):
+    """The analytic IK at the angle and branch found, with the implicit derivative."""
+    theta = _optimum(key, found, robot, T, dynamic)
+    sol = ik_one_branch(robot, T, theta, found.branch)
+    # At an interval end a joint sits on its limit, and the IK there can put it past the limit
+    # by rounding, amplified near a singularity (1.4e-13 rad seen with sin q6 = 2.5e-3): clamp
+    # a joint past by at most `0.01 sqrt(eps)` (1.5e-10 rad in float64; FK moves by as
+    # little) and count the pose as inside the limits.
+    past = jnp.maximum(sol.q - robot.q_max, 0) + jnp.maximum(robot.q_min - sol.q, 0)
+    limit_only = sol.status == int(Status.OUTSIDE_LIMITS)
+    close = found.feasible & limit_only & (jnp.max(past, axis=-1) <= _END_SLACK[sol.q.dtype])
+    ok = sol.ok | close
+    q = jnp.where(ok[..., None], jnp.clip(sol.q, robot.q_min, robot.q_max), sol.q)
+    status = jnp.where(close, 0, sol.status).astype(sol.status.dtype)
+    return theta, sol._replace(q=q, ok=ok, status=status)
 
 
-def _prepare(T, branch, restarts, steps, grid):
+_END_SLACK = {
+    jnp.dtype(t): 0.01 * float(np.sqrt(np.finfo(t).eps)) for t in (np.float32, np.float64)
+}
+
+
+# --- solve and optimize_swivel ------------------------------------------------------------------
+
+
+def _check_settings(grid, restarts, steps) -> None:
+    for name, value, least in (("grid", grid, 4), ("restarts", restarts, 1), ("steps", steps, 0)):
+        if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < least:
+            raise ValueError(f"{name} must be an integer >= {least}, got {value!r}.")
+
+
+def _prepare(T):
     T = _checks.pose(T, "T")
     if _checks.is_concrete(T):
         _checks.pose_values(T, "T")
-    branch = _checks.branch(branch)
-    for name, value, least in (("restarts", restarts, 1), ("steps", steps, 0), ("grid", grid, 2)):
-        if not isinstance(value, int | np.integer) or value < least:
-            raise ValueError(f"{name} must be an integer >= {least}, got {value!r}.")
-    if restarts > grid:
-        raise ValueError(f"restarts ({restarts}) must not exceed grid ({grid}).")
-    return T, branch
+    return T
+
+
+def _found(robot, T, dynamic, key, branch, grid, restarts, steps) -> _search.Found:
+    """The search on the concrete values (no derivatives through it)."""
+    fixed = jax.lax.stop_gradient((robot, T, dynamic))
+    objective = join_objective(fixed[2], key)
+    per_pose = _per_pose(objective, T.shape[:-2])
+    return _search.search(fixed[0], fixed[1], objective, branch, grid, restarts, steps, per_pose)
+
+
+def _unfolded(robot: Robot) -> Robot:
+    """`robot`, hidden from XLA's constant folding: under an outer `jit` that closes over a
+    concrete robot, folding its numbers into the expressions changed their rounding, which
+    moved the search's stopping point (an accepted Newton trial must lower F, which rounding
+    decides within about 1e-9 rad of the optimum), so the result depended on how the call was
+    wrapped (a `sharded` call differed from the plain one by 1.4e-9 rad)."""
+    return jax.lax.optimization_barrier(robot)
+
+
+def _aligned(fn, T, objective, *extra):
+    """`fn(T, objective, *extra)` on T's batch flattened and padded to whole vector loops
+    (`_chunk.aligned_call`), the objective's per-pose numbers and the `extra` per-pose arrays
+    (scalars per pose) with it: a pose then gets the same bits in a batch of any length."""
+    per_pose = () if objective is None else _per_pose(objective, T.shape[:-2])
+    leaves, rebuild = per_pose if per_pose else ((), None)
+
+    def run(T, *rest):
+        obj = rebuild(rest[len(extra) :]) if rebuild else objective
+        return fn(T, obj, *rest[: len(extra)])
+
+    cores = (2,) + (0,) * len(extra) + (1,) * len(leaves)
+    return aligned_call(run, (T, *extra, *leaves), cores)
+
+
+@functools.partial(jax.jit, static_argnums=(3, 4, 5, 6))
+def _solve_jit(robot, T, dynamic, key, grid, restarts, steps) -> Solution:
+    robot = _unfolded(robot.astype(T.dtype))
+
+    def run(T, objective):
+        dynamic = split_objective(objective)[0]
+        found = _found(robot, T, dynamic, key, None, grid, restarts, steps)
+        theta, sol = _answer(robot, T, key, dynamic, found)
+        ok = found.feasible & sol.ok
+        status = sol.status | jnp.where(ok, 0, int(Status.NO_FEASIBLE_SOLUTION))
+        value = objective(robot, sol.q)
+        return Solution(sol.q, ok, status.astype(jnp.int32), wrap(theta), found.branch, value)
+
+    return _aligned(run, T, join_objective(dynamic, key))
+
+
+class _Widest(NamedTuple):
+    swivel: jax.Array
+    branch: jax.Array
+    lo: jax.Array
+    hi: jax.Array
+    bounded: jax.Array  # a feasible interval that is not the whole circle
+
+
+@jax.custom_jvp
+def _middle(w: _Widest, robot: Robot, T):
+    """The middle of the widest interval, differentiable: the mean of its ends' derivatives."""
+    return w.swivel
+
+
+@_middle.defjvp
+def _middle_jvp(primals, tangents):
+    w, robot, T = primals
+    _, d_robot, d_T = tangents
+    ends = [
+        _end_tangent(robot, T, jnp.where(w.bounded, x, 0.0), w.branch, d_robot, d_T)
+        for x in (w.lo, w.hi)
+    ]
+    return w.swivel, jnp.where(w.bounded, 0.5 * (ends[0] + ends[1]), 0)
+
+
+@jax.jit
+def _any_jit(robot, T) -> Solution:
+    """The middle of the widest feasible interval over the eight branches."""
+    robot = _unfolded(robot.astype(T.dtype))
+    return map_in_chunks(lambda T: _widest(robot, T), (T,), (2,), chunk=_search.CHUNK)
+
+
+def _widest(robot, T) -> Solution:
+    fixed = jax.lax.stop_gradient((robot, T))
+    k = coefficients(*fixed)
+    a = arcs(fixed[0], k)
+    r = runs(a, branch_states(arc_states(fixed[0], k, a)) & reached(k))  # (ROOTS, 8, ...)
+    lo, hi = run_ends(a, r.first, r.last, r.whole)
+    width = jnp.where(r.ok, jnp.where(r.whole, 2 * PI, hi - lo), -1.0)
+    flat = lambda x: jnp.broadcast_to(x, width.shape).reshape((-1, *width.shape[2:]))  # noqa: E731
+    widest, best = v.first_min0(-flat(width))
+    take = lambda x: jnp.take_along_axis(flat(x), best[None], axis=0)[0]  # noqa: E731
+    half, lo, hi, whole = -0.5 * widest, take(lo), take(hi), take(r.whole)
+    branch = (best % 8).astype(jnp.int32)
+    feasible = half >= 0
+    bounded = feasible & ~whole
+    middle = jnp.where(bounded, 0.5 * (jnp.where(bounded, lo, 0) + jnp.where(bounded, hi, 0)), 0.0)
+    theta = _middle(_Widest(middle, branch, lo, hi, bounded), robot, T)
+    sol = ik_one_branch(robot, T, theta, branch)
+    ok = feasible & sol.ok
+    status = sol.status | jnp.where(ok, 0, int(Status.NO_FEASIBLE_SOLUTION))
+    q = jnp.where(ok[..., None], jnp.clip(sol.q, robot.q_min, robot.q_max), sol.q)
+    return Solution(q, ok, status.astype(jnp.int32), wrap(theta), branch, jnp.maximum(half, 0))
+
+
+def solve(
+    robot: Robot,
+    T,
+    objective=limit_cost,
+    *,
+    grid: int = DEFAULT_GRID,
+    restarts: int = DEFAULT_RESTARTS,
+    steps: int = DEFAULT_STEPS,
+) -> Solution:
+    """The best configuration that reaches `T` inside the joint limits, over all 8 branches
+    and all feasible swivel angles (see the module doc).
+
+    Args:
+        robot: the arm.
+        T: end-effector poses, `(..., 4, 4)`, metres, world frame.
+        objective: `f(robot, q) -> (...)` to minimise, called with `q (..., 7)` of any leading
+            axes (default the joint-limit cost `limit_cost`; `objectives.Nearest(q_seed)` for
+            the nearest configuration to a seed, one per pose). `None`: any in-limit
+            configuration, the middle of the widest feasible interval over the branches.
+        grid: swivel angles of the ring the search evaluates (>= 4), besides the middles of
+            the arcs between limit roots.
+        restarts: starts polished by Newton steps, over all branches together.
+        steps: Newton steps from each start.
+
+    Returns:
+        `Solution(q, ok, status, swivel, branch, value)`: `q (..., 7)` rad, `swivel (...)` rad
+        in (-π, π], `branch (...)` int32, `value (...)` the objective at `q` (with
+        `objective=None`: the half-width of the interval, rad, the swivel margin on either
+        side). Where no branch has a feasible swivel angle `ok` is False and `status` has
+        `Status.NO_FEASIBLE_SOLUTION`; `q` is then finite (the candidate of least limit
+        violation).
+
+    Cost (iiwa 14, float64, batch 10^4, 2 CPU cores): about 40 `ik` calls' worth per pose
+    with an objective, about 20 without (see `make bench`).
+
+    Gradients with respect to `T` (and the robot and the objective's numbers) are those of the
+    exact optimum, by implicit differentiation (see the module doc); zero where `ok` is False.
+    """
+    T = _prepare(T)
+    if objective is None:
+        return _any_jit(robot, T)
+    _check_settings(grid, restarts, steps)
+    _per_pose(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
+    dynamic, key = split_objective(objective)
+    return _solve_jit(robot, T, dynamic, key, int(grid), int(restarts), int(steps))
+
+
+@functools.partial(jax.jit, static_argnums=(4, 5, 6, 7))
+def _optimize_jit(robot, T, branch, dynamic, key, grid, restarts, steps):
+    robot = _unfolded(robot.astype(T.dtype))
+
+    def run(T, objective, branch):
+        dynamic = split_objective(objective)[0]
+        found = _found(robot, T, dynamic, key, branch, grid, restarts, steps)
+        theta, sol = _answer(robot, T, key, dynamic, found)
+        ok = found.feasible & sol.ok
+        value = objective(robot, sol.q)
+        return SwivelOptimum(wrap(theta), sol.q, value, ok, sol.status)
+
+    return _aligned(run, T, join_objective(dynamic, key), branch)
 
 
 def optimize_swivel(
@@ -365,13 +458,12 @@ def optimize_swivel(
     objective=limit_cost,
     *,
     branch=0,
-    restarts: int = 8,
-    steps: int = DEFAULT_STEPS,
     grid: int = DEFAULT_GRID,
-    optimizer: optax.GradientTransformation | None = None,
+    restarts: int = DEFAULT_RESTARTS,
+    steps: int = DEFAULT_STEPS,
 ) -> SwivelOptimum:
     """The swivel angle that minimises `objective(robot, ik(robot, T, θ, branch).q)` over the
-    feasible θ, for a batch of poses at once.
+    feasible θ of one branch, for a batch of poses at once (`solve` on one branch).
 
     Args:
         robot: the arm.
@@ -379,13 +471,7 @@ def optimize_swivel(
         objective: `f(robot, q) -> (...)`, differentiable (see `cobot_ik.objectives`); a pytree
             such as `weighted_sum(...)` is traced, so changing its numbers does not recompile.
         branch: int 0..7, or an int array broadcastable with the batch.
-        restarts: starts of the descent, the lowest local minima of the grid.
-        steps: optimizer steps per start.
-        grid: swivel angles of the seeding grid.
-        optimizer: an optax transformation that acts elementwise (it sees the `(..., restarts)`
-            array of swivel angles as one parameter: adam, sgd, ... — not one with global norms
-            or line searches). Default `default_optimizer(steps)`. Pass the same object again
-            to reuse the compiled solver.
+        grid, restarts, steps: as in `solve`.
 
     Returns:
         `SwivelOptimum(swivel, q, value, ok, status)`. The result is feasible whenever some θ
@@ -393,91 +479,31 @@ def optimize_swivel(
         only where none is, and `q` is then the least infeasible found.
 
     Gradients with respect to `T` (and the robot and the objective's numbers) are those of
-    the exact optimum, by implicit differentiation (see the module doc); the steps are not
-    differentiated.
+    the exact optimum, by implicit differentiation (see the module doc).
     """
-    T, branch = _prepare(T, branch, restarts, steps, grid)
-    optimizer = default_optimizer(steps) if optimizer is None else optimizer
+    T = _prepare(T)
+    branch = _checks.branch(branch)
+    _check_settings(grid, restarts, steps)
     branch = jnp.broadcast_to(branch, jnp.broadcast_shapes(branch.shape, T.shape[:-2]))
     T = jnp.broadcast_to(T, (*branch.shape, 4, 4))
-    dynamic, key = _split(objective)
-
-    def run(T, branch):
-        return _optimize_jit(robot, T, branch, dynamic, key, restarts, steps, grid, optimizer)
-
-    # Lane-aligned (`_chunk`), so that a pose's optimum is bit for bit the same in a batch of
-    # any length, unless it is one unbatched pose or the robot or the objective's numbers carry
-    # the batch axes.
-    def aligned(T, branch):
-        return aligned_call(run, (T, branch), (2, 0))
-
-    if T.ndim == 2 or batch_shape(robot) or not _broadcasts(aligned, T, branch):
-        return run(T, branch)
-    return aligned(T, branch)
+    _per_pose(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
+    dynamic, key = split_objective(objective)
+    return _optimize_jit(robot, T, branch, dynamic, key, int(grid), int(restarts), int(steps))
 
 
-def _broadcasts(fn, *args) -> bool:
-    """Whether `fn(*args)` traces (an objective with per-pose numbers does not on a padded
-    batch); an abstract evaluation, nothing is compiled or run."""
-    try:
-        jax.eval_shape(fn, *args)
-    except (TypeError, ValueError):
-        return False
-    return True
-
-
-def solve(
-    robot: Robot,
-    T,
-    objective=limit_cost,
-    *,
-    restarts: int = 4,
-    steps: int = DEFAULT_STEPS,
-    grid: int = DEFAULT_GRID,
-    optimizer: optax.GradientTransformation | None = None,
-) -> Solution:
-    """The best configuration that reaches `T` inside the joint limits, over all 8 branches
-    and all feasible swivel angles: `optimize_swivel` on every branch, then the best feasible.
-
-    Args:
-        robot: the arm.
-        T: end-effector poses, `(..., 4, 4)`, metres, world frame.
-        objective: `f(robot, q) -> (...)` to minimise; default the joint-limit cost
-            `limit_cost`.
-        restarts, steps, grid, optimizer: as in `optimize_swivel`, per branch.
-
-    Returns:
-        `Solution(q, ok, status, swivel, branch, value)`. Where no branch has a feasible
-        swivel angle `ok` is False and `status` has `Status.NO_FEASIBLE_SOLUTION`.
-    """
-    T, _ = _prepare(T, 0, restarts, steps, grid)
-    optimizer = default_optimizer(steps) if optimizer is None else optimizer
-    dynamic, key = _split(objective)
-    return _solve_jit(robot, T, dynamic, key, restarts, steps, grid, optimizer)
-
-
-@functools.partial(jax.jit, static_argnums=(3, 4, 5, 6, 7))
-def _solve_jit(robot, T, dynamic, key, restarts, steps, grid, optimizer) -> Solution:
-    branches = jnp.broadcast_to(jnp.arange(8, dtype=jnp.int32), (*T.shape[:-2], 8))
-    T8 = jnp.broadcast_to(T[..., None, :, :], (*T.shape[:-2], 8, 4, 4))
-    out = _optimize(robot, T8, branches, dynamic, key, restarts, steps, grid, optimizer)
-    rank = jnp.where(out.ok, out.value, jnp.inf)
-    best = jnp.argmin(rank, axis=-1)[..., None]
-    take = lambda x: jnp.take_along_axis(x, best, axis=-1)[..., 0]  # noqa: E731
-    ok = jnp.any(out.ok, axis=-1)
-    status = take(out.status) | jnp.where(ok, 0, int(Status.NO_FEASIBLE_SOLUTION))
-    q = jnp.take_along_axis(out.q, best[..., None], axis=-2)[..., 0, :]
-    return Solution(
-        q, ok, status.astype(jnp.int32), take(out.swivel), best[..., 0], take(out.value)
-    )
+# --- the brute force ----------------------------------------------------------------------------
 
 
 @functools.partial(jax.jit, static_argnums=(3, 5))
 def _grid(robot, T, branch, n, dynamic, key):
-    objective = _join(dynamic, key)
-    robot = robot.astype(T.dtype)
-    ring = jnp.linspace(-_PI, _PI, n, endpoint=False, dtype=T.dtype)
-    sol = _ik_one_branch(robot, T[..., None, :, :], ring, branch[..., None])
+    objective = join_objective(dynamic, key)
+    per_pose = _per_pose(objective, T.shape[:-2])
+    if per_pose:  # numbers per pose meet the configurations of their pose's grid
+        leaves, rebuild = per_pose
+        objective = rebuild([x[..., None, :] for x in leaves])
+    robot = _unfolded(robot.astype(T.dtype))
+    ring = jnp.linspace(-PI, PI, n, endpoint=False, dtype=T.dtype)
+    sol = ik_one_branch(robot, T[..., None, :, :], ring, branch[..., None])
     return SwivelGrid(ring, objective(robot, sol.q), sol.q, sol.ok)
 
 
@@ -489,16 +515,19 @@ def swivel_grid(robot: Robot, T, n: int, objective=limit_cost, *, branch=0) -> S
         robot: the arm.
         T: poses `(..., 4, 4)`, metres, world frame.
         n: grid size (memory: `q` holds `7 n` numbers per pose).
-        objective: `f(robot, q) -> (...)`.
+        objective: `f(robot, q) -> (...)`; numbers per pose (`objectives.Nearest`) apply to
+            all `n` configurations of their pose.
         branch: int 0..7, or an int array broadcastable with the batch.
 
     Returns:
         `SwivelGrid(swivel (n,), value (..., n), q (..., n, 7), ok (..., n))`.
     """
-    T, branch = _prepare(T, branch, 1, 0, 2)
-    if not isinstance(n, int | np.integer) or n < 1:
+    T = _prepare(T)
+    branch = _checks.branch(branch)
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
         raise ValueError(f"n must be a positive integer, got {n!r}.")
     branch = jnp.broadcast_to(branch, jnp.broadcast_shapes(branch.shape, T.shape[:-2]))
     T = jnp.broadcast_to(T, (*branch.shape, 4, 4))
-    dynamic, key = _split(objective)
+    _per_pose(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
+    dynamic, key = split_objective(objective)
     return _grid(robot, T, branch, int(n), dynamic, key)

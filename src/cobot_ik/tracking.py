@@ -30,7 +30,8 @@ import numpy as np
 from . import _checks, _math, _parallel
 from . import _vec as v
 from ._chunk import aligned_length, flatten_pad, unflatten
-from .analytic import _remove_base_tool, _wrist_sines, ik
+from ._srs import remove_base_tool, wrist_dots, wrist_sines
+from .analytic import ik
 from .kinematics import _chain_from, _paper_chain
 from .robot import Robot, batch_shape
 from .rotations import _frame_angle
@@ -98,7 +99,7 @@ def _desired(robot: Robot, path, t):
 
         pose, rate = jax.jvp(frame, (t,), (jnp.ones_like(t),))
     # base⁻¹ · T · tool⁻¹ is linear in T: its derivative is the same map of Ṫ.
-    return jax.jvp(lambda pose: _remove_base_tool(robot, *pose), (pose,), (rate,))
+    return jax.jvp(lambda pose: remove_base_tool(robot, *pose), (pose,), (rate,))
 
 
 def _wrist_of_flange(robot: Robot, rot7: v.Frame, p7: v.Vec) -> v.Vec:
@@ -219,7 +220,7 @@ def _wrist_angles(robot: Robot, frame4, rot7, previous, tiny):
     multiples of 2π next to `previous`; at the wrist singularity q5 keeps its previous value and
     q7 takes q5 ± q7, so the branch stays continuous through it.
     """
-    (c5, s5), (c6, s6), (c7, s7) = _wrist_sines(frame4, rot7, tiny)
+    (c5, s5), (c6, s6), (c7, s7) = wrist_sines(wrist_dots(frame4, rot7), tiny)
     t5, t6, t7 = _math.atan2(s5, c5), _math.atan2(s6, c6), _math.atan2(s7, c7)
     t5, t6, t7, c6, s6 = v.materialize((t5, t6, t7, c6, s6))
     sign, offset = robot.sign[..., 4:], robot.offset[..., 4:]

@@ -1,0 +1,285 @@
+"""The global search for the best swivel angle and branch, on the closed form (`closed_form`).
+
+For poses `T` and an objective `f(robot, q)`, the search minimises `F_b(θ) = f(q_b(θ))` over the
+branches b it is given and the feasible swivel angles, in four steps:
+
+1. the arcs between the limit roots (`feasible.arcs`); the closed form at every arc's middle
+   classifies it for every branch (`feasible.runs`: the feasible intervals), and is a candidate
+   start, so that no feasible interval, however narrow, goes unseen;
+2. `F` on a ring of `grid` swivel angles and on a stencil of `STENCIL` points around each of
+   the two angles nearest to the elbow-on-axis and the wrist singularity (where q1, q3 or q5,
+   q7 turn by about π over a width that the closed form gives, and `F` can have a minimum far
+   narrower than the ring's spacing), for all branches from one closed-form evaluation;
+3. the `restarts` best starts (local minima of the ring and of each stencil, and the arc
+   middles, ranked by `F`) are polished by `steps` trust-region Newton steps on θ with the
+   closed-form derivatives (`F'` and `F''` by forward-mode autodiff along θ), the first radius
+   the start's point spacing, every trial projected onto the start's feasible interval, so
+   that an optimum on an interval end is reached exactly;
+4. the best polished start is the answer.
+
+Where no swivel angle of any branch is feasible, the answer is the point of step 2 with the
+least limit violation (then `feasible` is False).
+
+Everything here is a function of concrete poses without derivatives: `swivel.solve` adds the
+implicit derivative of the optimum.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import _math
+from . import _vec as v
+from ._chunk import map_in_chunks
+from ._srs import PI
+from .closed_form import (
+    branch_joints,
+    coefficients,
+    dh_angles_at,
+    inside_limits,
+    joint_variants,
+    select_branch,
+    singular_swivels,
+)
+from .feasible import ROOTS, arc_states, arcs, branch_states, reached, run_ends, runs
+from .objectives import of_joints
+from .robot import Robot
+
+STENCIL = np.array([-4.0, -1.0, -0.25, 0.0, 0.25, 1.0, 4.0])
+"""Offsets of the points around each singular swivel angle, in units of its width
+(`closed_form.singular_swivels`): q1 and q3 (or q5 and q7) turn by about π across them."""
+_STENCIL_GAP = np.array([3.0, 0.75, 0.25, 0.25, 0.25, 0.75, 3.0])  # to the nearer neighbour
+
+CHUNK = 512
+"""Poses per chunk of the search: its `(points, branches, poses)` intermediates then stay in the
+cache (measured on the development machine)."""
+
+
+class Found(NamedTuple):
+    """The search's answer per pose (arrays of the batch shape).
+
+    swivel: the best θ, rad, inside `[lo, hi]` (not wrapped); branch: int32; value: `F` there;
+    lo, hi: the feasible interval around it (±inf: the whole circle); feasible: some θ of some
+    branch is feasible.
+    """
+
+    swivel: jax.Array
+    branch: jax.Array
+    value: jax.Array
+    lo: jax.Array
+    hi: jax.Array
+    feasible: jax.Array
+
+
+def _joints_of(variants, spec) -> list:
+    """The seven joints of a branch: `spec` a Python int, or an int array of the batch."""
+    if isinstance(spec, int):
+        return branch_joints(variants, spec)
+    return select_branch(variants, spec)
+
+
+def _violation(robot: Robot, joints: list) -> jax.Array:
+    """Σ of the squared limit violations, each relative to the half range."""
+    total = 0.0
+    for j, q in enumerate(joints):
+        half = jnp.maximum(0.5 * (robot.q_max[..., j] - robot.q_min[..., j]), 1e-3)
+        over = jnp.maximum(q - robot.q_max[..., j], 0) + jnp.maximum(robot.q_min[..., j] - q, 0)
+        total = total + (over / half) ** 2
+    return total
+
+
+def _core(robot: Robot, T, objective, branch, grid: int, restarts: int, steps: int) -> Found:
+    """`Found` for poses `T (c, 4, 4)`; `branch` None (all eight) or an int array `(c,)`."""
+    dtype = T.dtype
+    slots = tuple(range(8)) if branch is None else (branch,)
+    k = coefficients(robot, T)
+    reach = reached(k)
+
+    # 1. The arcs between the limit roots and the feasible intervals of every slot's branch.
+    a = arcs(robot, k)
+    arc_ok = branch_states(arc_states(robot, k, a), branch) & reach
+    run = runs(a, arc_ok if branch is None else arc_ok[:, None])  # (ROOTS, S, c)
+
+    # 2. The closed form on the ring, at the middle of every arc (so that every feasible
+    # interval has a start, however narrow) and at the four special angles, all branches at
+    # once.
+    ring = np.linspace(-np.pi, np.pi, grid, endpoint=False)
+    singular, width = singular_swivels(k)  # (2, c)
+    batch = singular.shape[1:]
+    offsets = jnp.asarray(STENCIL, dtype).reshape((1, -1) + (1,) * len(batch))
+    stencil = (singular[:, None] + width[:, None] * offsets).reshape((-1, *batch))  # (2 M, c)
+    free = jnp.concatenate([a.middle, stencil])
+    s_free, c_free = v.materialize(_math.sincos(free))  # (ROOTS + 2 M, c)
+    const = lambda x: jnp.broadcast_to(  # noqa: E731
+        jnp.asarray(x, dtype).reshape((-1,) + (1,) * len(batch)), (grid, *batch)
+    )
+    theta = jnp.concatenate([const(ring), free])  # (P, c): the ring, the middles, the special
+    cos = jnp.concatenate([const(np.cos(ring)), c_free])
+    sin = jnp.concatenate([const(np.sin(ring)), s_free])
+    kk = jax.tree.map(lambda x: x[None], k)
+    # Stored: every branch reads each joint's two variants and their limit tests.
+    variants = joint_variants(robot, dh_angles_at(kk, cos, sin))
+    inside = inside_limits(robot, variants)
+    variants, inside = v.materialize((variants, inside))
+    ok = jnp.stack(
+        [functools.reduce(jnp.logical_and, _joints_of(inside, b)) & reach for b in slots]
+    )
+    joints = [_joints_of(variants, b) for b in slots]
+    by_slot = [jnp.stack(jnp.broadcast_arrays(*x)) for x in zip(*joints, strict=True)]
+    value = v.materialize(jnp.where(ok, of_joints(objective, robot, by_slot), jnp.inf))
+
+    # 3. Starts: the local minima of the ring (on the circle), of each stencil (its ends
+    # included) and the arc middles.
+    ring_value = value[:, :grid]
+    left, right = jnp.roll(ring_value, 1, axis=1), jnp.roll(ring_value, -1, axis=1)
+    is_min = (ring_value <= left) & (ring_value <= right)
+    m = len(STENCIL)
+    around = value[:, grid + ROOTS :].reshape((len(slots), 2, m, *batch))
+    edge = jnp.full_like(around[:, :, :1], jnp.inf)
+    s_left = jnp.concatenate([edge, around[:, :, :-1]], axis=2)
+    s_right = jnp.concatenate([around[:, :, 1:], edge], axis=2)
+    s_min = ((around <= s_left) & (around <= s_right)).reshape((len(slots), 2 * m, *batch))
+    # (The middles of arcs that do not exist, k >= n, repeat θ = 0: no starts.)
+    real = jnp.arange(ROOTS).reshape((-1,) + (1,) * len(batch)) < a.n
+    score = jnp.concatenate(
+        [
+            jnp.where(is_min, ring_value, jnp.inf),
+            jnp.where(real, value[:, grid : grid + ROOTS], jnp.inf),
+            jnp.where(s_min, value[:, grid + ROOTS :], jnp.inf),
+        ],
+        axis=1,
+    )
+    points = score.shape[1]
+    # The `restarts` lowest scores, by repeated minima over the leading axis (elementwise
+    # across the poses; XLA's CPU top_k sorts every row and cost more than the whole search).
+    remaining = score.reshape((-1, *batch))  # (S P, c)
+    rows = jnp.arange(remaining.shape[0], dtype=jnp.int32).reshape((-1,) + (1,) * len(batch))
+    picked, lowest = [], []
+    for _ in range(restarts):
+        low, best = v.first_min0(remaining)
+        picked.append(best)
+        lowest.append(low)
+        remaining = jnp.where(rows == best, jnp.inf, remaining)
+    index, start_value = jnp.stack(picked), jnp.stack(lowest)  # (K, c)
+    slot, point = index // points, index % points
+    take = lambda x, i: jnp.take_along_axis(x.reshape((-1, *batch)), i, axis=0)  # noqa: E731
+    theta0 = take(theta, point)
+    # The first trust radius of each start: the ring spacing, or its stencil's point spacing.
+    spacing = 2 * PI / grid
+    gap = jnp.asarray(_STENCIL_GAP, dtype).reshape((1, -1) + (1,) * len(batch))
+    radius = jnp.concatenate(
+        [
+            jnp.full((grid + ROOTS, *batch), spacing, dtype),
+            (width[:, None] * gap).reshape((-1, *batch)),
+        ]
+    )
+    radius0 = take(radius, point)
+    # A start on the ring moves to the vertex of the parabola through its neighbours.
+    on_ring = point < grid
+    beside = [slot * points + jnp.where(on_ring, jnp.mod(point + d, grid), point) for d in (-1, 1)]
+    left, right = take(value, beside[0]), take(value, beside[1])
+    bend = left - 2 * start_value + right
+    convex = on_ring & (bend > 0) & jnp.isfinite(bend)
+    shift = jnp.where(convex, 0.5 * spacing * (left - right) / jnp.where(convex, bend, 1), 0)
+    # The arc of each start: the last root at or below it (arc n - 1 wraps round).
+    roots = jnp.arange(ROOTS).reshape((ROOTS, 1) + (1,) * len(batch))
+    below = jnp.sum((a.start[:, None] <= theta0[None]) & (roots < a.n), axis=0, dtype=jnp.int32)
+    counted = jnp.where(below == 0, jnp.maximum(a.n - 1, 0), below - 1)
+    middle = (point >= grid) & (point < grid + ROOTS)
+    arc = jnp.where(middle, point - grid, counted)
+    at = arc * len(slots) + slot
+    lo, hi = run_ends(a, take(run.first, at), take(run.last, at), take(run.whole[None], slot))
+    start_value = jnp.where(take(run.ok, at), start_value, jnp.inf)
+    theta0 = jnp.where(jnp.isfinite(lo), lo + jnp.mod(theta0 - lo, 2 * PI), theta0)
+    theta0 = jnp.clip(theta0 + jnp.clip(shift, -spacing, spacing), lo, hi)
+    branch_of_start = slot if branch is None else jnp.broadcast_to(branch, slot.shape)
+
+    # 4. Trust-region Newton steps with closed-form F' and F'' (downhill by the radius where
+    # F'' <= 0), projected onto each start's feasible interval, so that an optimum on an
+    # interval end is reached exactly. A trial that lowers F is the new centre and doubles the
+    # radius; one that does not quarters it (one evaluation of F, F', F'' a step).
+    def F(th):
+        s, c = _math.sincos(th)
+        js = select_branch(joint_variants(robot, dh_angles_at(kk, c, s)), branch_of_start)
+        return of_joints(objective, robot, js)
+
+    def newton(_, carry):
+        th, r, best_th, best = carry
+
+        def slope(t):
+            return jax.jvp(F, (t,), (jnp.ones_like(t),))
+
+        (f, g), (_, h) = jax.jvp(slope, (th,), (jnp.ones_like(th),))
+        # Lower F, or, within F's rounding, a lower |F'|: near the optimum F decides nothing
+        # below about 1e-8 rad and F' carries the step on to the last digits.
+        flat = (f <= best[0] + 16 * eps * (1 + jnp.abs(best[0]))) & (jnp.abs(g) < jnp.abs(best[1]))
+        better = (f < best[0]) | flat
+        moved = jnp.abs(th - best_th)
+        r = jnp.where(better, jnp.maximum(r, 2 * moved), 0.25 * moved)
+        best_th = jnp.where(better, th, best_th)
+        best = tuple(jnp.where(better, x, y) for x, y in zip((f, g, h), best, strict=True))
+        f, g, h = best
+        step = jnp.where(h > 0, -g / jnp.where(h > 0, h, 1), -jnp.sign(g) * r)
+        step = jnp.clip(jnp.where(jnp.isfinite(step), step, 0), -r, r)
+        return jnp.clip(best_th + step, lo, hi), r, best_th, best
+
+    eps = float(jnp.finfo(dtype).eps)
+    inf = jnp.full_like(start_value, jnp.inf)
+    init = (theta0, radius0, theta0, (inf, inf, inf))
+    th, _, best_th, (best_f, _, _) = jax.lax.fori_loop(0, steps, newton, init)
+    f = F(th)
+    best_th, best_f = jnp.where(f < best_f, th, best_th), jnp.minimum(f, best_f)
+    best_f = jnp.where(jnp.isfinite(start_value), best_f, jnp.inf)
+
+    # 5. The best start.
+    found_value, pick = v.first_min0(best_f)
+    pick = pick[None]
+    found_theta = take(best_th, pick)[0]
+    found_branch = take(branch_of_start.astype(jnp.int32), pick)[0]
+    feasible = jnp.isfinite(found_value)
+
+    # No feasible start: the point of least limit violation.
+    def fallback():
+        penalty = jnp.stack([_violation(robot, js) for js in joints])  # (S, P, c)
+        _, best = v.first_min0(penalty.reshape((-1, *batch)))
+        b_ = best // points if branch is None else branch
+        return take(theta, (best % points)[None])[0], b_.astype(jnp.int32)
+
+    # (Both branches' results made to vary with the poses, as the search's do: under
+    # `shard_map` the branches of a `cond` must agree on that.)
+    varying = lambda x: jnp.where(feasible, x, x)  # noqa: E731
+    fb_theta, fb_branch = jax.lax.cond(
+        jnp.all(feasible),
+        lambda: (varying(found_theta), varying(found_branch)),
+        lambda: tuple(map(varying, fallback())),
+    )
+    return Found(
+        jnp.where(feasible, found_theta, fb_theta),
+        jnp.where(feasible, found_branch, fb_branch),
+        found_value,
+        jnp.where(feasible, take(lo, pick)[0], -jnp.inf),
+        jnp.where(feasible, take(hi, pick)[0], jnp.inf),
+        feasible,
+    )
+
+
+def search(robot: Robot, T, objective, branch, grid: int, restarts: int, steps: int, per_pose=()):
+    """`Found` for poses `T (..., 4, 4)`, in chunks of `CHUNK` poses (inside `jit`; robot in
+    T's dtype). `branch`: None for all eight, or an int array broadcast with the batch.
+    `per_pose`: `(leaves, rebuild)` for an objective whose numbers carry the batch axes:
+    `rebuild(leaves)` gives the objective for a chunk of them (each leaf `(..., 7)`)."""
+    leaves, rebuild = per_pose if per_pose else ((), None)
+
+    def run(T, *rest):
+        b = rest[0] if branch is not None else None
+        obj = rebuild(rest[1 if branch is not None else 0 :]) if rebuild else objective
+        return _core(robot, T, obj, b, grid, restarts, steps)
+
+    args = (T,) + ((branch,) if branch is not None else ()) + tuple(leaves)
+    cores = (2,) + ((0,) if branch is not None else ()) + (1,) * len(leaves)
+    return map_in_chunks(run, args, cores, chunk=CHUNK)
