@@ -311,21 +311,24 @@ def test_every_mode_flags_unreachable_poses_and_stays_finite():
 
 
 def test_gradient_of_solve_matches_finite_differences():
-    pose = jnp.asarray(_poses(1, seed=25)[0])
-    reference = jnp.asarray(random_q(ROBOT, 1, seed=26)[0])
+    # Two poses in one batch (the unbatched pose: test_gradient_of_the_optimum...); the
+    # central differences move each pose's position by ±h along each axis, 12 poses in one
+    # batch.
+    poses = jnp.asarray(_poses(2, seed=25))
+    reference = jnp.asarray(random_q(ROBOT, 2, seed=26))
+    h = 1e-6
+    moved = np.repeat(np.asarray(poses)[:, None], 6, axis=1)  # (2, 6, 4, 4)
+    moved[..., :3, 3] += np.concatenate([np.eye(3), -np.eye(3)]) * h
     for objective in (ck.limit_cost, ck.objectives.Nearest(reference), None):
 
         def scalar(p, objective=objective):
-            return jnp.sum(jnp.sin(ck.solve(ROBOT, pose.at[:3, 3].add(p), objective).q))
+            return jnp.sum(jnp.sin(ck.solve(ROBOT, poses.at[:, :3, 3].add(p), objective).q))
 
-        g = np.asarray(jax.grad(scalar)(jnp.zeros(3)))
-        h = 1e-6
-        moved = np.repeat(np.asarray(pose)[None], 6, axis=0)
-        moved[:, :3, 3] += np.concatenate([np.eye(3), -np.eye(3)]) * h
+        g = np.asarray(jax.grad(scalar)(jnp.zeros((2, 3))))
         if isinstance(objective, ck.objectives.Nearest):
-            objective = ck.objectives.Nearest(jnp.broadcast_to(reference, (6, 7)))
+            objective = ck.objectives.Nearest(jnp.repeat(reference[:, None], 6, axis=1))
         f = np.sum(np.sin(np.asarray(ck.solve(ROBOT, moved, objective).q)), axis=-1)
-        np.testing.assert_allclose(g, (f[:3] - f[3:]) / (2 * h), rtol=1e-3, atol=1e-3)
+        np.testing.assert_allclose(g, (f[:, :3] - f[:, 3:]) / (2 * h), rtol=1e-3, atol=1e-3)
 
 
 def test_solve_batch_shapes_one_pose_and_float32():

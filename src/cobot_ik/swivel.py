@@ -17,7 +17,10 @@ alone, without an objective.
 Gradients of the result with respect to the pose (and the robot, and the objective's numbers)
 are by implicit differentiation of the optimum, not through the search: at an interior optimum
 `dθ*/dT = -F_θT / F_θθ`, at an optimum on an interval end the derivative of that end (a
-closed-form root, see `feasible`). Both are exact at an exact optimum.
+closed-form root, see `feasible`). Both are exact at an exact optimum. They are the `custom_jvp`
+rules of `solve` and `optimize_swivel` (forward and reverse mode): the search runs on the primal
+values, the tangents are a small program of their own (`_implicit`), so differentiating never
+traces the search.
 """
 
 from __future__ import annotations
@@ -30,7 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _checks, _search
+from . import _checks, _implicit, _search
 from . import _vec as v
 from ._chunk import aligned_call, map_in_chunks
 from ._srs import PI, wrap
@@ -192,66 +195,31 @@ def _per_pose(objective, batch: tuple):
 # --- the implicit derivative of the optimum -----------------------------------------------------
 
 
-def _end_tangent(robot, T, theta, branch, d_robot, d_T):
-    """The derivative of an interval end `theta` (where a joint of `branch` sits on a limit)
-    along the tangents of the robot and the poses: `-q̇_j / (∂q_j/∂θ)` for that joint j (the
-    implicit function theorem on `q_j(θ, x) = limit`)."""
+def _objective_of(key):
+    """`phi(x, q)`: the objective of `key` with its numbers and the robot taken from x."""
 
-    def q_of(robot, T, t):
-        return ik_one_branch(robot, T, t, branch).q
+    def phi(x, q):
+        robot, T, dynamic = x
+        return join_objective(dynamic, key)(robot.astype(T.dtype), q)
 
-    q, dq = jax.jvp(lambda t: q_of(robot, T, t), (theta,), (jnp.ones_like(theta),))
-    _, q_dot = jax.jvp(lambda r, x: q_of(r, x, theta), (robot, T), (d_robot, d_T))
-    gap = jnp.minimum(jnp.abs(q - robot.q_min), jnp.abs(q - robot.q_max))
-    j = jnp.argmin(gap, axis=-1)[..., None]
-    slope = jnp.take_along_axis(dq, j, axis=-1)[..., 0]
-    moved = jnp.take_along_axis(q_dot, j, axis=-1)[..., 0]
-    steep = jnp.abs(slope) > 64 * jnp.finfo(theta.dtype).eps
-    return jnp.where(steep, -moved / jnp.where(steep, slope, 1), 0)
+    return phi
 
 
-@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
-def _optimum(key, found: _search.Found, robot: Robot, T, dynamic):
-    """`found.swivel`, differentiable in the robot, the poses and the objective's numbers:
-    the implicit derivative of the optimum (see the module doc)."""
-    return found.swivel
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _optimum_tangent(key, tree, mask, leaves, tangents, theta, branch, lo, hi, ok):
+    x = _implicit.Live(leaves, tree, mask, tangents)
+    return _implicit.optimum_tangent(_objective_of(key), x, theta, branch, lo, hi, ok)
 
 
-@_optimum.defjvp
-def _optimum_jvp(key, primals, tangents):
-    found, robot, T, dynamic = primals
-    _, d_robot, d_T, d_dynamic = tangents
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _middle_tangent(tree, mask, leaves, tangents, theta, branch, lo, hi, bounded, ok):
+    x = _implicit.Live(leaves, tree, mask, tangents)
+    return _implicit.middle_tangent(x, theta, branch, lo, hi, bounded, ok)
+
+
+def _answer(robot, T, found: _search.Found):
+    """The analytic IK at the angle and branch found."""
     theta = found.swivel
-    ones = jnp.ones_like(theta)
-    tiny = 64 * float(jnp.finfo(theta.dtype).eps)
-
-    def slope(robot, T, dynamic, t):
-        """F_θ: the derivative along θ of the objective at the IK of the optimum's branch."""
-        objective = join_objective(dynamic, key)
-
-        def F(t):
-            return objective(robot, ik_one_branch(robot, T, t, found.branch).q)
-
-        return jax.jvp(F, (t,), (jnp.ones_like(t),))[1]
-
-    # Interior optimum: F_θ(θ*(x), x) = 0, so dθ* = -dF_θ / F_θθ.
-    _, g_dot = jax.jvp(
-        lambda r, x, d: slope(r, x, d, theta), (robot, T, dynamic), (d_robot, d_T, d_dynamic)
-    )
-    _, curvature = jax.jvp(lambda t: slope(robot, T, dynamic, t), (theta,), (ones,))
-    convex = curvature > tiny
-    interior = jnp.where(convex, -g_dot / jnp.where(convex, curvature, 1), 0)
-    # On an interval end the limit holds it: the end's own derivative.
-    at_end = (theta <= found.lo + tiny) | (theta >= found.hi - tiny)
-    end = _end_tangent(robot, T, theta, found.branch, d_robot, d_T)
-    dot = jnp.where(at_end, end, interior)
-    # (The mask depends on primal values only: a tangent cannot select, or grad would fail.)
-    return theta, jnp.where(found.feasible, dot, 0)
-
-
-def _answer(robot, T, key, dynamic, found: _search.Found):
-    """The analytic IK at the angle and branch found, with the implicit derivative."""
-    theta = _optimum(key, found, robot, T, dynamic)
     sol = ik_one_branch(robot, T, theta, found.branch)
     # At an interval end a joint sits on its limit, and the IK there can put it past the limit
     # by rounding, amplified near a singularity (1.4e-13 rad seen with sin q6 = 2.5e-3): clamp
@@ -319,59 +287,51 @@ def _aligned(fn, T, objective, *extra):
     return aligned_call(run, (T, *extra, *leaves), cores)
 
 
-@functools.partial(jax.jit, static_argnums=(3, 4, 5, 6))
-def _solve_jit(robot, T, dynamic, key, grid, restarts, steps) -> Solution:
-    robot = _unfolded(robot.astype(T.dtype))
+class _Interval(NamedTuple):
+    """The optimum found (not wrapped), its branch and its feasible interval."""
 
-    def run(T, objective):
-        dynamic = split_objective(objective)[0]
-        found = _found(robot, T, dynamic, key, None, grid, restarts, steps)
-        theta, sol = _answer(robot, T, key, dynamic, found)
-        ok = found.feasible & sol.ok
-        status = sol.status | jnp.where(ok, 0, int(Status.NO_FEASIBLE_SOLUTION))
-        value = objective(robot, sol.q)
-        return Solution(sol.q, ok, status.astype(jnp.int32), wrap(theta), found.branch, value)
-
-    return _aligned(run, T, join_objective(dynamic, key))
+    swivel: jax.Array
+    branch: jax.Array
+    lo: jax.Array
+    hi: jax.Array
 
 
 class _Widest(NamedTuple):
-    swivel: jax.Array
-    branch: jax.Array
+    """The widest feasible interval of `_widest`'s answer."""
+
     lo: jax.Array
     hi: jax.Array
     bounded: jax.Array  # a feasible interval that is not the whole circle
 
 
-@jax.custom_jvp
-def _middle(w: _Widest, robot: Robot, T):
-    """The middle of the widest interval, differentiable: the mean of its ends' derivatives."""
-    return w.swivel
+@functools.partial(jax.jit, static_argnums=(3, 4, 5, 6))
+def _solve_jit(robot, T, dynamic, key, grid, restarts, steps) -> tuple[Solution, _Interval]:
+    robot = _unfolded(robot.astype(T.dtype))
 
+    def run(T, objective):
+        dynamic = split_objective(objective)[0]
+        found = _found(robot, T, dynamic, key, None, grid, restarts, steps)
+        theta, sol = _answer(robot, T, found)
+        ok = found.feasible & sol.ok
+        status = sol.status | jnp.where(ok, 0, int(Status.NO_FEASIBLE_SOLUTION))
+        value = objective(robot, sol.q)
+        out = Solution(sol.q, ok, status.astype(jnp.int32), wrap(theta), found.branch, value)
+        return out, _Interval(found.swivel, found.branch, found.lo, found.hi)
 
-@_middle.defjvp
-def _middle_jvp(primals, tangents):
-    w, robot, T = primals
-    _, d_robot, d_T = tangents
-    ends = [
-        _end_tangent(robot, T, jnp.where(w.bounded, x, 0.0), w.branch, d_robot, d_T)
-        for x in (w.lo, w.hi)
-    ]
-    return w.swivel, jnp.where(w.bounded, 0.5 * (ends[0] + ends[1]), 0)
+    return _aligned(run, T, join_objective(dynamic, key))
 
 
 @jax.jit
-def _any_jit(robot, T) -> Solution:
+def _any_jit(robot, T) -> tuple[Solution, _Widest]:
     """The middle of the widest feasible interval over the eight branches."""
     robot = _unfolded(robot.astype(T.dtype))
     return map_in_chunks(lambda T: _widest(robot, T), (T,), (2,), chunk=_search.CHUNK)
 
 
-def _widest(robot, T) -> Solution:
-    fixed = jax.lax.stop_gradient((robot, T))
-    k = coefficients(*fixed)
-    a = arcs(fixed[0], k)
-    r = runs(a, branch_states(arc_states(fixed[0], k, a)) & reached(k))  # (ROOTS, 8, ...)
+def _widest(robot, T) -> tuple[Solution, _Widest]:
+    k = coefficients(robot, T)
+    a = arcs(robot, k)
+    r = runs(a, branch_states(arc_states(robot, k, a)) & reached(k))  # (ROOTS, 8, ...)
     lo, hi = run_ends(a, r.first, r.last, r.whole)
     width = jnp.where(r.ok, jnp.where(r.whole, 2 * PI, hi - lo), -1.0)
     flat = lambda x: jnp.broadcast_to(x, width.shape).reshape((-1, *width.shape[2:]))  # noqa: E731
@@ -381,13 +341,56 @@ def _widest(robot, T) -> Solution:
     branch = (best % 8).astype(jnp.int32)
     feasible = half >= 0
     bounded = feasible & ~whole
-    middle = jnp.where(bounded, 0.5 * (jnp.where(bounded, lo, 0) + jnp.where(bounded, hi, 0)), 0.0)
-    theta = _middle(_Widest(middle, branch, lo, hi, bounded), robot, T)
+    theta = jnp.where(bounded, 0.5 * (jnp.where(bounded, lo, 0) + jnp.where(bounded, hi, 0)), 0.0)
     sol = ik_one_branch(robot, T, theta, branch)
     ok = feasible & sol.ok
     status = sol.status | jnp.where(ok, 0, int(Status.NO_FEASIBLE_SOLUTION))
     q = jnp.where(ok[..., None], jnp.clip(sol.q, robot.q_min, robot.q_max), sol.q)
-    return Solution(q, ok, status.astype(jnp.int32), wrap(theta), branch, jnp.maximum(half, 0))
+    out = Solution(q, ok, status.astype(jnp.int32), wrap(theta), branch, jnp.maximum(half, 0))
+    return out, _Widest(lo, hi, bounded)
+
+
+# --- the derivative, attached to the answer -----------------------------------------------------
+
+
+def _solved(fn, key, inputs: tuple, *args):
+    """The answer of `fn(*inputs, *args) -> (out, found)`, differentiable in `inputs` (robot,
+    poses, the objective's numbers) through `_differentiable`. The search runs on values
+    without derivatives: under `jax.grad` or `jax.jvp` a jitted call whose inputs carry no
+    tangent runs as the plain compiled call, so the search is compiled once, whether or not
+    the caller differentiates."""
+    if _checks.is_concrete(inputs):  # nothing to differentiate
+        return fn(*inputs, *args)[0]
+    out, found = fn(*jax.lax.stop_gradient(inputs), *args)
+    return _differentiable(key, out, found, *inputs)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _differentiable(key, out, found, robot, T, dynamic):
+    """`out` (a `Solution` or a `SwivelOptimum` that the search `found`), differentiable in the
+    robot, the poses and the objective's numbers by the implicit derivative (`_implicit`):
+    `key` the objective's, or None for the middle of the widest interval (`_Widest`)."""
+    return out
+
+
+def _differentiable_jvp(key, primals, tangents):
+    out, found, robot, T, dynamic = primals
+    x = _implicit.live((robot, T, dynamic), tangents[2:])
+    if not any(x.mask):
+        d = (jnp.zeros_like(out.swivel), jnp.zeros_like(out.q), jnp.zeros_like(out.value))
+    elif key is None:
+        args = (out.swivel, out.branch, found.lo, found.hi, found.bounded, out.ok)
+        d = _middle_tangent(x.tree, x.mask, x.leaves, x.tangents, *args)
+    else:
+        args = (found.swivel, found.branch, found.lo, found.hi, out.ok)
+        d = _optimum_tangent(key, x.tree, x.mask, x.leaves, x.tangents, *args)
+    d = dict(zip(("swivel", "q", "value"), d, strict=True))
+    return out, type(out)(
+        *(d.get(name, _implicit.float0_like(y)) for name, y in zip(out._fields, out, strict=True))
+    )
+
+
+_differentiable.defjvp(_differentiable_jvp, symbolic_zeros=True)
 
 
 def solve(
@@ -430,24 +433,26 @@ def solve(
     """
     T = _prepare(T)
     if objective is None:
-        return _any_jit(robot, T)
+        return _solved(lambda robot, T, _: _any_jit(robot, T), None, (robot, T, ()))
     _check_settings(grid, restarts, steps)
     _per_pose(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
     dynamic, key = split_objective(objective)
-    return _solve_jit(robot, T, dynamic, key, int(grid), int(restarts), int(steps))
+    settings = (key, int(grid), int(restarts), int(steps))
+    return _solved(_solve_jit, key, (robot, T, dynamic), *settings)
 
 
 @functools.partial(jax.jit, static_argnums=(4, 5, 6, 7))
-def _optimize_jit(robot, T, branch, dynamic, key, grid, restarts, steps):
+def _optimize_jit(robot, T, dynamic, branch, key, grid, restarts, steps):
     robot = _unfolded(robot.astype(T.dtype))
 
     def run(T, objective, branch):
         dynamic = split_objective(objective)[0]
         found = _found(robot, T, dynamic, key, branch, grid, restarts, steps)
-        theta, sol = _answer(robot, T, key, dynamic, found)
+        theta, sol = _answer(robot, T, found)
         ok = found.feasible & sol.ok
         value = objective(robot, sol.q)
-        return SwivelOptimum(wrap(theta), sol.q, value, ok, sol.status)
+        out = SwivelOptimum(wrap(theta), sol.q, value, ok, sol.status)
+        return out, _Interval(found.swivel, found.branch, found.lo, found.hi)
 
     return _aligned(run, T, join_objective(dynamic, key), branch)
 
@@ -488,7 +493,8 @@ def optimize_swivel(
     T = jnp.broadcast_to(T, (*branch.shape, 4, 4))
     _per_pose(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
     dynamic, key = split_objective(objective)
-    return _optimize_jit(robot, T, branch, dynamic, key, int(grid), int(restarts), int(steps))
+    settings = (key, int(grid), int(restarts), int(steps))
+    return _solved(_optimize_jit, key, (robot, T, dynamic), branch, *settings)
 
 
 # --- the brute force ----------------------------------------------------------------------------

@@ -1,0 +1,143 @@
+"""The implicit derivative of a chosen swivel angle, as a program of its own.
+
+`swivel.solve` and `swivel.optimize_swivel` find θ* by a search that is not differentiated;
+their `custom_jvp` rules call the search on the primal values (the same compiled program as a
+call without derivatives) and add the tangents computed here, from the analytic IK at the
+angle found: `q(θ, x) = ik(robot, T, θ, branch).q`, x the robot, the poses and the objective's
+numbers, `F(θ, x) = f(x, q(θ, x))`.
+
+- Interior optimum: `F_θ(θ*(x), x) = 0`, so `dθ* = -dF_θ / F_θθ`, with
+  `dF_θ = d/dx [f_q · q_θ] dx` and `F_θθ = q_θᵀ f_qq q_θ + f_q · q_θθ`.
+- Optimum on an interval end, where a joint j sits on its limit: `q_j(θ*(x), x) = limit`, so
+  `dθ* = -(q_j,x dx) / q_j,θ`.
+- The middle of an interval (`solve(..., objective=None)`): the mean of its ends' derivatives.
+
+Then `dq = q_θ dθ* + q_x dx`. The IK is differentiated once along x (with its θ-derivative
+inside: one mixed second-order pass) and twice along θ; the objective twice. Tangents that are
+symbolic zeros (a robot or objective not differentiated) are left out of the program.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.custom_derivatives import SymbolicZero
+
+from .analytic import ik_one_branch
+
+__all__ = ["Live", "float0_like", "live", "middle_tangent", "optimum_tangent"]
+
+
+class Live(NamedTuple):
+    """The differentiated inputs x = (robot, T, dynamic) of a `custom_jvp` rule: all primal
+    leaves, the tree, which leaves have a tangent, and those tangents."""
+
+    leaves: list
+    tree: object
+    mask: tuple
+    tangents: list
+
+    @property
+    def primal(self) -> tuple:
+        return self.tree.unflatten(self.leaves)
+
+    def rebuild(self, live_leaves) -> tuple:
+        """x with the live leaves replaced by `live_leaves`."""
+        it = iter(live_leaves)
+        leaves = [next(it) if m else x for x, m in zip(self.leaves, self.mask, strict=True)]
+        return self.tree.unflatten(leaves)
+
+    def jvp(self, fn, *extra):
+        """`jax.jvp` of `fn(x, *extra_primals)` along the live tangents and `extra`'s
+        `(primal, tangent)` pairs."""
+        primals = [x for x, m in zip(self.leaves, self.mask, strict=True) if m]
+        k = len(primals)
+
+        def g(*args):
+            return fn(self.rebuild(args[:k]), *args[k:])
+
+        return jax.jvp(
+            g, (*primals, *(p for p, _ in extra)), (*self.tangents, *(t for _, t in extra))
+        )
+
+
+def _is_zero(t) -> bool:
+    return isinstance(t, SymbolicZero) or jnp.result_type(t) == jax.dtypes.float0
+
+
+def live(primals, tangents) -> Live:
+    """`Live` of a rule's primals and tangents (tangents with `symbolic_zeros=True`)."""
+    leaves, tree = jax.tree.flatten(primals)
+    ts = tree.flatten_up_to(tangents)
+    mask = tuple(not _is_zero(t) for t in ts)
+    return Live(leaves, tree, mask, [t for t, m in zip(ts, mask, strict=True) if m])
+
+
+def float0_like(x):
+    """The tangent of an integer or boolean output."""
+    return np.zeros(np.shape(x), jax.dtypes.float0)
+
+
+def _q_of(x, theta, branch):
+    robot, T, _ = x
+    return ik_one_branch(robot.astype(T.dtype), T, theta, branch).q
+
+
+def _end_tangent(robot, q, q_theta, q_dot):
+    """`-q̇_j / q_j,θ` for the joint j nearest to a limit (the implicit function theorem on
+    `q_j(θ, x) = limit`); 0 where that joint does not move with θ."""
+    robot = robot.astype(q.dtype)
+    gap = jnp.minimum(jnp.abs(q - robot.q_min), jnp.abs(q - robot.q_max))
+    j = jnp.argmin(gap, axis=-1)[..., None]
+    slope = jnp.take_along_axis(q_theta, j, axis=-1)[..., 0]
+    moved = jnp.take_along_axis(q_dot, j, axis=-1)[..., 0]
+    steep = jnp.abs(slope) > 64 * jnp.finfo(q.dtype).eps
+    return jnp.where(steep, -moved / jnp.where(steep, slope, 1), 0)
+
+
+def optimum_tangent(phi, x: Live, theta, branch, lo, hi, ok):
+    """`(dθ*, dq, d value)` at the optimum `theta` (inside `[lo, hi]`) of `F` on `branch`
+    (all of the poses' batch shape; `ok` where the optimum is feasible, else zero tangents).
+    `phi(x, q)` is the objective with its numbers taken from x."""
+    dtype = theta.dtype
+    tiny = 64 * float(jnp.finfo(dtype).eps)
+    ones = jnp.ones_like(theta)
+    primal = x.primal
+
+    def q_and_rate(x, t):
+        return jax.jvp(lambda t: _q_of(x, t, branch), (t,), (ones,))
+
+    (q, q_t), (q_x, q_tx) = x.jvp(lambda x: q_and_rate(x, theta))
+    q_tt = jax.jvp(lambda t: q_and_rate(primal, t)[1], (theta,), (ones,))[1]
+
+    def slope(x, q, q_t):
+        """F_θ = f_q · q_θ."""
+        return jax.jvp(lambda q: phi(x, q), (q,), (q_t,))[1]
+
+    _, g_dot = x.jvp(slope, (q, q_x), (q_t, q_tx))
+    _, curvature = jax.jvp(lambda q, r: slope(primal, q, r), (q, q_t), (q_t, q_tt))
+    convex = curvature > tiny
+    interior = jnp.where(convex, -g_dot / jnp.where(convex, curvature, 1), 0)
+    at_end = (theta <= lo + tiny) | (theta >= hi - tiny)
+    end = _end_tangent(primal[0], q, q_t, q_x)
+    d_theta = jnp.where(ok, jnp.where(at_end, end, interior), 0)
+    dq = jnp.where(ok[..., None], q_t * d_theta[..., None] + q_x, 0)
+    _, d_value = x.jvp(phi, (q, dq))
+    return d_theta, dq, jnp.where(ok, d_value, 0)
+
+
+def middle_tangent(x: Live, theta, branch, lo, hi, bounded, ok):
+    """`(dθ, dq, d half-width)` at `theta`, the middle of the feasible interval `[lo, hi]`
+    (`bounded`: an interval that is not the whole circle; there the tangents are those of its
+    ends, elsewhere θ does not move)."""
+    primal = x.primal
+    angles = jnp.stack([jnp.where(bounded, lo, 0), jnp.where(bounded, hi, 0), theta])
+    q, q_x = x.jvp(lambda x: _q_of(x, angles, branch))
+    q_t = jax.jvp(lambda t: _q_of(primal, t, branch), (angles,), (jnp.ones_like(angles),))[1]
+    d_lo, d_hi = (_end_tangent(primal[0], q[i], q_t[i], q_x[i]) for i in (0, 1))
+    d_theta = jnp.where(ok & bounded, 0.5 * (d_lo + d_hi), 0)
+    dq = jnp.where(ok[..., None], q_t[2] * d_theta[..., None] + q_x[2], 0)
+    return d_theta, dq, jnp.where(ok & bounded, 0.5 * (d_hi - d_lo), 0)
