@@ -44,8 +44,9 @@ def tolerances(dtype) -> tuple[float, float, float, float]:
 
 
 def wrap(x, center=0.0):
-    """`x` wrapped into `(center - π, center + π]`."""
-    return x - 2 * PI * jnp.ceil((x - center - PI) / (2 * PI))
+    """`x` wrapped into `(center - π, center + π]` (to rounding at the ends: the number of turns is
+    read with a multiplication by 1 / 2π, which vectorises, not a division)."""
+    return x - 2 * PI * jnp.ceil((x - center - PI) * (0.5 / PI))
 
 
 def swivel_reference(u: v.Vec, n2: v.Vec, tiny_len) -> tuple[v.Vec, v.Vec, jax.Array]:
