@@ -96,10 +96,10 @@ class Poses:
         return cls(name, q, T, np.asarray(swivel), np.asarray(branch), seed)
 
     def head(self, n: int) -> Poses:
-        return Poses(*(getattr(self, f.name)[:n] for f in dataclasses.fields(self)[1:]))
+        return Poses(self.name, *(getattr(self, f.name)[:n] for f in dataclasses.fields(self)[1:]))
 
     def at(self, i: int) -> Poses:
-        return Poses(*(getattr(self, f.name)[i] for f in dataclasses.fields(self)[1:]))
+        return Poses(self.name, *(getattr(self, f.name)[i] for f in dataclasses.fields(self)[1:]))
 
     def __len__(self) -> int:
         return len(self.q)

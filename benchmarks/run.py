@@ -165,7 +165,8 @@ def _rerun_note(m: dict | None) -> list[str]:
     if not m:
         return []
     return [
-        f"Measured in a run of its own (`--only-swivel`): commit {m['commit']}; {m['date']}.",
+        f"Measured in a run of its own (`--only-swivel`), on {m['cpu']} ({m['cores']} cores):"
+        f" commit {m['commit']}; {m['date']}.",
         "",
     ]
 
@@ -208,7 +209,10 @@ def markdown(results: dict) -> str:
     if results.get("memory"):
         parts += ["", "## Peak resident memory", "", memory.table(results["memory"])]
     if results.get("peers") and "table" in results["peers"]:
-        parts += ["", "## Peers (`peers.py`, its own run)", "", results["peers"]["table"]]
+        peers = results["peers"]
+        parts += ["", "## Peers (`peers.py`, its own run)", ""]
+        parts += [f"On {peers['machine']}.", ""] if peers.get("machine") else []
+        parts += [peers["table"]]
     return "\n".join(parts) + "\n"
 
 
