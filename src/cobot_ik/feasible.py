@@ -205,6 +205,20 @@ def run_ends(a: Arcs, first: jax.Array, last: jax.Array, whole: jax.Array):
     return jnp.where(whole, -jnp.inf, lo), jnp.where(whole, jnp.inf, hi)
 
 
+def run_spans(a: Arcs, r: Runs) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """`(lo, hi, at_end)` of the runs of `runs(a, ok)` with `ok (ROOTS, B, ...)`, read at each
+    run's last arc without gathering the angles (`run_ends` gathers them for given runs): the
+    start of the run an arc belongs to is the latest run start at or before it (the starts
+    ascend), or, before the first start, the last one less 2π (that run comes round the
+    circle); its end is the arc's own end where `at_end`, the run's last arc (False for a
+    whole circle). `lo`, `hi` are meaningful only where `at_end`; arrays `(ROOTS, B, ...)`."""
+    rows = _rows(r.ok).astype(jnp.int8)
+    begun = v.scan0(jnp.maximum, jnp.where(r.start, a.start[:, None], -jnp.inf), -jnp.inf)
+    lo = jnp.where(begun == -jnp.inf, begun[-1:] - 2 * PI, begun)
+    hi = jnp.broadcast_to(a.end[:, None], lo.shape)
+    return lo, hi, r.ok & (r.last == rows) & ~r.whole
+
+
 def intervals(a: Arcs, r: Runs) -> SwivelIntervals:
     """The runs as `SwivelIntervals`: one slot per run, in the order of their starts."""
     _, hi = run_ends(a, r.first, r.last, r.whole)

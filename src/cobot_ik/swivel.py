@@ -39,7 +39,7 @@ from ._chunk import aligned_call, map_in_chunks
 from ._srs import PI, wrap
 from .analytic import ik_one_branch
 from .closed_form import ROOTS, coefficients
-from .feasible import arc_states, arcs, branch_states, reached, runs
+from .feasible import arc_states, arcs, branch_states, reached, run_spans, runs
 from .objectives import limit_cost
 from .robot import Robot
 from .status import Status
@@ -332,23 +332,16 @@ def _widest(robot, T) -> tuple[Solution, _Widest]:
     k = coefficients(robot, T)
     a = arcs(robot, k)
     r = runs(a, branch_states(arc_states(robot, k, a)) & reached(k))  # (ROOTS, 8, ...)
-    # Each run's width at its last arc, from angles carried by scans (no gather): the start of
-    # the run an arc belongs to is the latest run start at or before it (the starts ascend),
-    # or, before the first start, the last one less 2π (that run comes round the circle).
-    rows = jnp.arange(ROOTS, dtype=jnp.int8).reshape((-1, 1) + (1,) * a.n.ndim)
-    begun = v.scan0(jnp.maximum, jnp.where(r.start, a.start[:, None], -jnp.inf), -jnp.inf)
-    lo = jnp.where(begun == -jnp.inf, begun[-1:] - 2 * PI, begun)
-    hi = jnp.broadcast_to(a.end[:, None], lo.shape)
-    stop = r.ok & (r.last == rows) & ~r.whole
+    lo, hi, at_end = run_spans(a, r)
+    # The widest run over the arcs and branches; a whole circle last (width 2π, θ = 0).
     width = jnp.concatenate(
-        [jnp.where(stop, hi - lo, -1.0), jnp.where(r.whole, 2 * PI, -1.0)[None]]
+        [jnp.where(at_end, hi - lo, -1.0), jnp.where(r.whole, 2 * PI, -1.0)[None]]
     )
     lo = jnp.concatenate([lo, jnp.full_like(lo[:1], -jnp.inf)])
     hi = jnp.concatenate([hi, jnp.full_like(hi[:1], jnp.inf)])
     flat = lambda x: x.reshape((-1, *x.shape[2:]))  # noqa: E731
     widest, best = v.first_min0(-flat(width))
-    picked = jnp.arange(width.shape[0] * 8).reshape((-1,) + (1,) * a.n.ndim) == best
-    take = lambda x: jnp.sum(jnp.where(picked, flat(x), 0.0), axis=0)  # noqa: E731
+    take = lambda x: jnp.take_along_axis(flat(x), best[None], axis=0)[0]  # noqa: E731
     half, lo, hi, whole = -0.5 * widest, take(lo), take(hi), best >= ROOTS * 8
     branch = (best % 8).astype(jnp.int32)
     feasible = half >= 0
