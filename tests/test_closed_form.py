@@ -7,6 +7,7 @@ import pytest
 
 import cobot_ik as ck
 from cobot_ik import _vec
+from cobot_ik import closed_form as cf
 
 from helpers import make_random_robot, random_q
 
@@ -98,6 +99,50 @@ def test_singular_sets_equal_ik_and_have_finite_gradients(name):
 
     g_T, g_theta = jax.grad(total, argnums=(0, 1))(T, theta)
     assert np.all(np.isfinite(np.asarray(g_T))) and np.all(np.isfinite(np.asarray(g_theta)))
+
+
+@pytest.mark.parametrize("name", ["iiwa14", "random"])
+def test_closed_form_rates_are_the_derivatives_of_the_angles(name):
+    """`dh_rates_at` against autodiff of `dh_angles_at` (first) and central differences of the
+    first rates (second); the branch's joints and rates against those of `joint_variants`."""
+    robot = ROBOTS[name].astype(jnp.float64)
+    T, theta, _ = _poses_and_angles(robot, 500, seed=6)
+    k = cf.coefficients(robot, jnp.asarray(T))
+    theta = jnp.asarray(theta)
+
+    def angles(t):
+        return jnp.stack(cf.dh_angles_at(k, jnp.cos(t), jnp.sin(t)))
+
+    def rates(t):
+        first, second = cf.dh_rates_at(k, jnp.cos(t), jnp.sin(t))
+        return jnp.stack(jnp.broadcast_arrays(*first)), jnp.stack(jnp.broadcast_arrays(*second))
+
+    t, autodiff = jax.jvp(angles, (theta,), (jnp.ones_like(theta),))
+    first, second = map(np.asarray, rates(theta))
+    h = 1e-5
+    fd = (np.asarray(rates(theta + h)[0]) - np.asarray(rates(theta - h)[0])) / (2 * h)
+    # Away from the singular sets (|sin t2|, |sin t6| > 0.05), where the rates are moderate.
+    generic = (np.abs(np.sin(np.asarray(t[1]))) > 0.05) & (np.abs(np.sin(np.asarray(t[5]))) > 0.05)
+    assert generic.mean() > 0.8
+    np.testing.assert_allclose(
+        first[:, generic], np.asarray(autodiff)[:, generic], rtol=1e-10, atol=1e-10
+    )
+    np.testing.assert_allclose(second[:, generic], fd[:, generic], rtol=1e-5, atol=1e-5)
+    assert np.all(np.isfinite(first)) and np.all(np.isfinite(second))
+    branch = jnp.asarray(np.arange(500) % 8)
+    tt = cf.dh_angles_at(k, jnp.cos(theta), jnp.sin(theta))
+    want = cf.select_branch(cf.joint_variants(robot, tt), branch)
+    got = cf.branch_joints_at(robot, tt, branch)
+    for a, b in zip(got, want, strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+    def branch_q(t):
+        tt = cf.dh_angles_at(k, jnp.cos(t), jnp.sin(t))
+        return jnp.stack(cf.select_branch(cf.joint_variants(robot, tt), branch))
+
+    _, dq = jax.jvp(branch_q, (theta,), (jnp.ones_like(theta),))
+    got = np.stack(np.broadcast_arrays(*cf.branch_rates(robot, list(first), branch)))
+    np.testing.assert_allclose(got[:, generic], np.asarray(dq)[:, generic], rtol=1e-10, atol=1e-10)
 
 
 def test_float32_and_batch_shapes():

@@ -373,6 +373,45 @@ def test_weighted_sum_is_the_weighted_sum(arm):
     assert ob.weighted_sum()(arm, q).shape == (N,)
 
 
+def test_joint_terms_of_the_separable_objectives_sum_to_them(arm):
+    q = random_q(arm, N, seed=13)
+    joints = [jnp.asarray(q[:, j]) for j in range(7)]
+    reference = random_q(arm, N, seed=14)
+    separable = [
+        ob.limit_cost,
+        ob.LimitBarrier(margin=0.4),
+        ob.Nearest(reference, np.full(7, 0.5)),
+        ob.weighted_sum((0.5, ob.limit_cost), (2.0, ob.Nearest(reference))),
+    ]
+    for objective in separable:
+        terms = ob.joint_terms(objective, arm, joints)
+        assert len(terms) == 7 and all(t.shape == (N,) for t in terms)
+        np.testing.assert_allclose(sum(terms), objective(arm, q), rtol=1e-12)
+        np.testing.assert_allclose(
+            ob.of_joints(objective, arm, joints), objective(arm, q), rtol=1e-12
+        )
+    # Each term depends on its own joint only.
+    moved = [x + 0.1 * (j == 2) for j, x in enumerate(joints)]
+    for objective in separable:
+        before, after = (
+            ob.joint_terms(objective, arm, joints),
+            ob.joint_terms(objective, arm, moved),
+        )
+        for j in (0, 1, 3, 4, 5, 6):
+            np.testing.assert_array_equal(before[j], after[j])
+    # Not separable: the manipulability, and a sum with a term that is not.
+    mixed = ob.weighted_sum((1.0, ob.limit_cost), (1.0, ob.wrist_manipulability_cost))
+    for objective in (
+        ob.wrist_manipulability_cost,
+        mixed,
+        lambda robot, q: ob.limit_cost(robot, q),
+    ):
+        assert ob.joint_terms(objective, arm, joints) is None
+        np.testing.assert_allclose(
+            ob.of_joints(objective, arm, joints), objective(arm, q), rtol=1e-12
+        )
+
+
 def test_weighted_sum_is_a_pytree_of_numbers():
     robot = ck.IIWA14.replace(name="arm")
     q = jnp.asarray(random_q(robot, N, seed=12))

@@ -212,6 +212,20 @@ def test_solve_finds_the_global_minimum_over_branches(solved):
     np.testing.assert_array_equal(np.asarray(ck.branch_of(ROBOT, sol.q)), np.asarray(sol.branch))
 
 
+def _limit_cost_stacked(robot, q):
+    """`limit_cost` hidden behind a plain function: not separable for the search."""
+    return ck.limit_cost(robot, q)
+
+
+def test_separable_and_stacked_objectives_give_the_same_optimum(solved):
+    # The search costs a separable objective per joint with partial sums over the branches,
+    # any other on the stacked configurations: both must find the same optimum.
+    T, sol = solved
+    other = ck.solve(ROBOT, T[:200], _limit_cost_stacked)
+    assert np.all(np.asarray(other.ok))
+    np.testing.assert_allclose(np.asarray(other.value), np.asarray(sol.value)[:200], atol=1e-9)
+
+
 def test_solve_reports_no_feasible_solution(solved):
     _, sol = solved
     assert not np.any(np.asarray(sol.ok)[-3:])

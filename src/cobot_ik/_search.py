@@ -9,10 +9,13 @@ branches b it is given and the feasible swivel angles, in four steps:
 2. `F` on a ring of `grid` swivel angles and on a stencil of `STENCIL` points around each of
    the two angles nearest to the elbow-on-axis and the wrist singularity (where q1, q3 or q5,
    q7 turn by about π over a width that the closed form gives, and `F` can have a minimum far
-   narrower than the ring's spacing), for all branches from one closed-form evaluation;
+   narrower than the ring's spacing), for all branches from one closed-form evaluation, in
+   float32 (the points only rank the starts); a separable objective (`objectives.joint_terms`)
+   costs each joint's two values over the branches once, and the branches share partial sums;
 3. the `restarts` best starts (local minima of the ring and of each stencil, and the arc
-   middles, ranked by `F`) are polished by `steps` trust-region Newton steps on θ with the
-   closed-form derivatives (`F'` and `F''` by forward-mode autodiff along θ), the first radius
+   middles, ranked by `F`) are polished in T's dtype by `steps` trust-region Newton steps on θ
+   with closed-form derivatives (the joints' rates from `closed_form.dh_rates_at`, then `F'`
+   and `F''` by forward-mode autodiff through the objective alone), the first radius
    the start's point spacing, every trial projected onto the start's feasible interval, so
    that an optimum on an interval end is reached exactly;
 4. the best polished start is the answer.
@@ -36,24 +39,31 @@ import numpy as np
 from . import _math
 from . import _vec as v
 from ._chunk import map_in_chunks
-from ._srs import PI
+from ._srs import BRANCH_VARIANT, PI
 from .closed_form import (
     branch_joints,
+    branch_joints_at,
+    branch_rates,
     coefficients,
     dh_angles_at,
+    dh_rates_at,
     inside_limits,
     joint_variants,
     select_branch,
     singular_swivels,
 )
 from .feasible import ROOTS, arc_states, arcs, branch_states, reached, run_ends, runs
-from .objectives import of_joints
+from .objectives import joint_terms, of_joints
 from .robot import Robot
 
 STENCIL = np.array([-4.0, -1.0, -0.25, 0.0, 0.25, 1.0, 4.0])
 """Offsets of the points around each singular swivel angle, in units of its width
 (`closed_form.singular_swivels`): q1 and q3 (or q5 and q7) turn by about π across them."""
 _STENCIL_GAP = np.array([3.0, 0.75, 0.25, 0.25, 0.25, 0.75, 3.0])  # to the nearer neighbour
+
+FINE_STEPS = 3
+"""Newton steps of the polish in T's dtype; where T is in float64 the others before them run in
+float32 (three take a float32 optimum to float64's last digits: measured on 2,000 poses)."""
 
 CHUNK = 512
 """Poses per chunk of the search: its `(points, branches, poses)` intermediates then stay in the
@@ -81,6 +91,27 @@ def _joints_of(variants, spec) -> list:
     if isinstance(spec, int):
         return branch_joints(variants, spec)
     return select_branch(variants, spec)
+
+
+def _branch_sums(terms: list, branch) -> list:
+    """`Σ_j terms[j][variant]` for each branch: the eight (`branch` None), sharing the partial
+    sums of the joints that branches have in common (joints 1-4 take four combinations of
+    variants over the eight branches, 5-7 four), or the one of `branch` (an int array)."""
+    if branch is not None:
+        return [functools.reduce(jnp.add, select_branch(terms, branch))]
+
+    @functools.cache
+    def head(key):  # joints 0 .. len(key) - 1 with variants `key`
+        x = terms[len(key) - 1][key[-1]]
+        return x if len(key) == 1 else head(key[:-1]) + x
+
+    @functools.cache
+    def tail(key):  # joints 7 - len(key) .. 6
+        x = terms[7 - len(key)][key[0]]
+        return x if len(key) == 1 else x + tail(key[1:])
+
+    rows = [tuple(int(x) for x in BRANCH_VARIANT[b]) for b in range(8)]
+    return [head(row[:4]) + tail(row[4:]) for row in rows]
 
 
 def _violation(robot: Robot, joints: list) -> jax.Array:
@@ -122,16 +153,34 @@ def _core(robot: Robot, T, objective, branch, grid: int, restarts: int, steps: i
     cos = jnp.concatenate([const(np.cos(ring)), c_free])
     sin = jnp.concatenate([const(np.sin(ring)), s_free])
     kk = jax.tree.map(lambda x: x[None], k)
+    # The points only rank the starts, so they are evaluated in float32 where the poses are in
+    # float64 (twice the vector lanes, and atan2 without a division); the starts' feasible
+    # intervals, the polish and the answer are in T's dtype.
+    low = jnp.float32 if dtype == jnp.float64 else dtype
+    robot_g = robot.astype(low)
+    k_g = jax.tree.map(lambda x: x.astype(low) if x.dtype == dtype else x, kk)
     # Stored: every branch reads each joint's two variants and their limit tests.
-    variants = joint_variants(robot, dh_angles_at(kk, cos, sin))
-    inside = inside_limits(robot, variants)
+    variants = joint_variants(robot_g, dh_angles_at(k_g, cos.astype(low), sin.astype(low)))
+    inside = inside_limits(robot_g, variants)
     variants, inside = v.materialize((variants, inside))
-    ok = jnp.stack(
-        [functools.reduce(jnp.logical_and, _joints_of(inside, b)) & reach for b in slots]
-    )
     joints = [_joints_of(variants, b) for b in slots]
-    by_slot = [jnp.stack(jnp.broadcast_arrays(*x)) for x in zip(*joints, strict=True)]
-    value = v.materialize(jnp.where(ok, of_joints(objective, robot, by_slot), jnp.inf))
+    terms = [joint_terms(objective, robot_g, [pair[i] for pair in variants]) for i in (0, 1)]
+    if terms[0] is not None:
+        # A separable objective: each joint's two values are costed once (inf outside the
+        # limits, and where the pose is out of reach), and the branches share partial sums.
+        terms = [
+            [jnp.where(inside[j][i] & (reach if j == 3 else True), terms[i][j], jnp.inf)
+             for i in (0, 1)]
+            for j in range(7)
+        ]  # fmt: skip
+        value = jnp.stack(jnp.broadcast_arrays(*_branch_sums(terms, branch)))
+    else:
+        ok = jnp.stack(
+            [functools.reduce(jnp.logical_and, _joints_of(inside, b)) & reach for b in slots]
+        )
+        by_slot = [jnp.stack(jnp.broadcast_arrays(*x)) for x in zip(*joints, strict=True)]
+        value = jnp.where(ok, of_joints(objective, robot_g, by_slot), jnp.inf)
+    value = v.materialize(value)
 
     # 3. Starts: the local minima of the ring (on the circle), of each stencil (its ends
     # included) and the arc middles.
@@ -161,9 +210,9 @@ def _core(robot: Robot, T, objective, branch, grid: int, restarts: int, steps: i
     rows = jnp.arange(remaining.shape[0], dtype=jnp.int32).reshape((-1,) + (1,) * len(batch))
     picked, lowest = [], []
     for _ in range(restarts):
-        low, best = v.first_min0(remaining)
+        least, best = v.first_min0(remaining)
         picked.append(best)
-        lowest.append(low)
+        lowest.append(least)
         remaining = jnp.where(rows == best, jnp.inf, remaining)
     index, start_value = jnp.stack(picked), jnp.stack(lowest)  # (K, c)
     slot, point = index // points, index % points
@@ -182,7 +231,8 @@ def _core(robot: Robot, T, objective, branch, grid: int, restarts: int, steps: i
     # A start on the ring moves to the vertex of the parabola through its neighbours.
     on_ring = point < grid
     beside = [slot * points + jnp.where(on_ring, jnp.mod(point + d, grid), point) for d in (-1, 1)]
-    left, right = take(value, beside[0]), take(value, beside[1])
+    left, right = take(value, beside[0]).astype(dtype), take(value, beside[1]).astype(dtype)
+    start_value = start_value.astype(dtype)
     bend = left - 2 * start_value + right
     convex = on_ring & (bend > 0) & jnp.isfinite(bend)
     shift = jnp.where(convex, 0.5 * spacing * (left - right) / jnp.where(convex, bend, 1), 0)
@@ -202,36 +252,61 @@ def _core(robot: Robot, T, objective, branch, grid: int, restarts: int, steps: i
     # 4. Trust-region Newton steps with closed-form F' and F'' (downhill by the radius where
     # F'' <= 0), projected onto each start's feasible interval, so that an optimum on an
     # interval end is reached exactly. A trial that lowers F is the new centre and doubles the
-    # radius; one that does not quarters it (one evaluation of F, F', F'' a step).
-    def F(th):
-        s, c = _math.sincos(th)
-        js = select_branch(joint_variants(robot, dh_angles_at(kk, c, s)), branch_of_start)
-        return of_joints(objective, robot, js)
+    # radius; one that does not quarters it (one evaluation of F, F', F'' a step). Where T is
+    # in float64, all but the last `FINE_STEPS` in the grid's float32 (they bring the starts
+    # close, for half the cost), then those from the best point reached, with the first radius
+    # again, in T's dtype.
+    def polish(k, robot, th, r, lo, hi, steps):
+        """`(th, best_th, best_F, F)`: `steps` steps from `th` in th's dtype."""
+        eps = float(jnp.finfo(th.dtype).eps)
 
-    def newton(_, carry):
-        th, r, best_th, best = carry
+        def F(th, derivatives=False):
+            s, c = _math.sincos(th)
+            q = branch_joints_at(robot, dh_angles_at(k, c, s), branch_of_start)
+            if not derivatives:
+                return of_joints(objective, robot, q)
+            # F, F', F'' as those of φ(τ) = f(q + τ q' + τ² q'' / 2) at τ = 0, with the
+            # joints' rates in closed form: forward-mode autodiff through the objective alone.
+            q1, q2 = (branch_rates(robot, x, branch_of_start) for x in dh_rates_at(k, c, s))
 
-        def slope(t):
-            return jax.jvp(F, (t,), (jnp.ones_like(t),))
+            def phi(tau):
+                curve = [x + tau * (y + 0.5 * tau * z) for x, y, z in zip(q, q1, q2, strict=True)]
+                return of_joints(objective, robot, curve)
 
-        (f, g), (_, h) = jax.jvp(slope, (th,), (jnp.ones_like(th),))
-        # Lower F, or, within F's rounding, a lower |F'|: near the optimum F decides nothing
-        # below about 1e-8 rad and F' carries the step on to the last digits.
-        flat = (f <= best[0] + 16 * eps * (1 + jnp.abs(best[0]))) & (jnp.abs(g) < jnp.abs(best[1]))
-        better = (f < best[0]) | flat
-        moved = jnp.abs(th - best_th)
-        r = jnp.where(better, jnp.maximum(r, 2 * moved), 0.25 * moved)
-        best_th = jnp.where(better, th, best_th)
-        best = tuple(jnp.where(better, x, y) for x, y in zip((f, g, h), best, strict=True))
-        f, g, h = best
-        step = jnp.where(h > 0, -g / jnp.where(h > 0, h, 1), -jnp.sign(g) * r)
-        step = jnp.clip(jnp.where(jnp.isfinite(step), step, 0), -r, r)
-        return jnp.clip(best_th + step, lo, hi), r, best_th, best
+            one = jnp.ones_like(th)
+            (f, g), (_, h) = jax.jvp(lambda t: jax.jvp(phi, (t,), (one,)), (0 * th,), (one,))
+            return f, g, h
 
-    eps = float(jnp.finfo(dtype).eps)
-    inf = jnp.full_like(start_value, jnp.inf)
-    init = (theta0, radius0, theta0, (inf, inf, inf))
-    th, _, best_th, (best_f, _, _) = jax.lax.fori_loop(0, steps, newton, init)
+        def newton(_, carry):
+            th, r, best_th, best = carry
+            f, g, h = F(th, derivatives=True)
+            # Lower F, or, within F's rounding, a lower |F'|: near the optimum F decides
+            # nothing below about 1e-8 rad (float64) and F' carries the step to the last digits.
+            flat = (f <= best[0] + 16 * eps * (1 + jnp.abs(best[0]))) & (
+                jnp.abs(g) < jnp.abs(best[1])
+            )
+            better = (f < best[0]) | flat
+            moved = jnp.abs(th - best_th)
+            r = jnp.where(better, jnp.maximum(r, 2 * moved), 0.25 * moved)
+            best_th = jnp.where(better, th, best_th)
+            best = tuple(jnp.where(better, x, y) for x, y in zip((f, g, h), best, strict=True))
+            f, g, h = best
+            step = jnp.where(h > 0, -g / jnp.where(h > 0, h, 1), -jnp.sign(g) * r)
+            step = jnp.clip(jnp.where(jnp.isfinite(step), step, 0), -r, r)
+            return jnp.clip(best_th + step, lo, hi), r, best_th, best
+
+        inf = jnp.full_like(th, jnp.inf)
+        th, _, best_th, (best_f, _, _) = jax.lax.fori_loop(
+            0, steps, newton, (th, r, th, (inf,) * 3)
+        )
+        return th, best_th, best_f, F
+
+    rough = max(steps - FINE_STEPS, 0) if low != dtype else 0
+    fine = steps - rough
+    to_low = lambda *xs: [x.astype(low) for x in xs]  # noqa: E731
+    _, th, _, _ = polish(k_g, robot_g, *to_low(theta0, radius0, lo, hi), rough)
+    th = jnp.clip(th.astype(dtype), lo, hi)
+    th, best_th, best_f, F = polish(kk, robot, th, radius0, lo, hi, fine)
     f = F(th)
     best_th, best_f = jnp.where(f < best_f, th, best_th), jnp.minimum(f, best_f)
     best_f = jnp.where(jnp.isfinite(start_value), best_f, jnp.inf)
@@ -245,7 +320,7 @@ def _core(robot: Robot, T, objective, branch, grid: int, restarts: int, steps: i
 
     # No feasible start: the point of least limit violation.
     def fallback():
-        penalty = jnp.stack([_violation(robot, js) for js in joints])  # (S, P, c)
+        penalty = jnp.stack([_violation(robot_g, js) for js in joints])  # (S, P, c)
         _, best = v.first_min0(penalty.reshape((-1, *batch)))
         b_ = best // points if branch is None else branch
         return take(theta, (best % points)[None])[0], b_.astype(jnp.int32)

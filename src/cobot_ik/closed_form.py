@@ -185,6 +185,65 @@ def branch_ok(inside: tuple, branch: int) -> jax.Array:
     return ok
 
 
+def branch_joints_at(robot: Robot, t: tuple, branch: jax.Array) -> list:
+    """The seven joint arrays of `branch` (an int array broadcast with branch 0's DH angles
+    `t`), equal to `select_branch(joint_variants(robot, t), branch)` bit for bit, for one wrap
+    per joint instead of two."""
+    table = jnp.asarray(BRANCH_VARIANT, bool)[branch]  # (..., 7)
+    mid = 0.5 * (robot.q_min + robot.q_max)
+    out = []
+    for j, tj in enumerate(t):
+        x = jnp.where(table[..., j], tj + PI if TANGENT[j] else -tj, tj)
+        out.append(wrap(robot.sign[..., j] * (x - robot.offset[..., j]), mid[..., j]))
+    return out
+
+
+def _row_rates(row, c, s):
+    """`a sin θ + b cos θ + k` and its first two θ-derivatives."""
+    a, b, k = row
+    u = a * s + b * c
+    return u + k, a * c - b * s, -u
+
+
+def dh_rates_at(k: Coefficients, c, s) -> tuple[list, list]:
+    """Branch 0's `dt_j/dθ` and `d²t_j/dθ²` (j = 1..7, DH; 0 for t4) at the swivel angle of
+    cosine `c` and sine `s`, in closed form: `t = atan2(N, D)` (tangent type) has
+    `t' = (D N' - N D') / R`, `t'' = (D N'' - N D'' - t' R') / R` with `R = N² + D²`;
+    `t = acos C` (cosine type, `sin t = S >= 0`) has `t' = -C' / S`, `t'' = -(C'' + C t'²) / S`.
+    Both are 0 where `R` (or `S`) is below `tiny`, on the singular sets, where `ik` switches to
+    its continuation. Away from them these are the derivatives of `dh_angles_at`."""
+    tiny = tolerances(k.t4.dtype)[0]
+    rows = _tangent_rows(k)
+    zero = 0.0 * c * k.t4
+    first, second, sines = [zero] * 7, [zero] * 7, {}
+    for j in (0, 2, 4, 6):
+        (n, n1, n2), (d, d1, d2) = (_row_rates(row, c, s) for row in rows[j])
+        r = n * n + d * d
+        ok = r > tiny * tiny
+        inv = jnp.where(ok, 1 / jnp.where(ok, r, 1), 0)
+        t1 = (d * n1 - n * d1) * inv
+        first[j], second[j] = t1, (d * n2 - n * d2 - 2 * t1 * (n * n1 + d * d1)) * inv
+        sines[j + 1] = v.safe_sqrt(r)  # sin t2 = |(z2x, z2y)|, sin t6 = |(r13, r23)|
+    for j in (1, 5):
+        cos, c1, c2 = _row_rates(rows[j][1], c, s)
+        sine = sines[j]
+        ok = sine > tiny
+        inv = jnp.where(ok, 1 / jnp.where(ok, sine, 1), 0)
+        t1 = -c1 * inv
+        first[j], second[j] = t1, -(c2 + cos * t1 * t1) * inv
+    return first, second
+
+
+def branch_rates(robot: Robot, rates: list, branch: jax.Array) -> list:
+    """Branch `branch`'s joint rates (robot convention) from branch 0's DH rates: a π shift
+    keeps them, a sign flip (the other variant of q2, q4, q6) negates them."""
+    table = jnp.asarray(BRANCH_VARIANT, bool)[branch]
+    return [
+        robot.sign[..., j] * (x if TANGENT[j] else jnp.where(table[..., j], -x, x))
+        for j, x in enumerate(rates)
+    ]
+
+
 # --- the limit roots ----------------------------------------------------------------------------
 
 

@@ -47,6 +47,7 @@ __all__ = [
     "WeightedSum",
     "clearance",
     "elbow_singularity_cost",
+    "joint_terms",
     "limit_cost",
     "manipulability_cost",
     "of_joints",
@@ -98,15 +99,32 @@ def unstack_joints(q: jax.Array) -> list:
     return [q[..., j] for j in range(7)]
 
 
+def joint_terms(objective, robot: Robot, joints: list) -> list | None:
+    """The seven per-joint terms `[c_1(q_1), ..., c_7(q_7)]` of a separable objective
+    `objective(robot, q) = Σ_i c_i(q_i)` for `q` given as seven arrays of one shape, or None
+    for an objective that is not such a sum.
+
+    An objective is separable when it has a `joint_terms(robot, joints)` method returning the
+    list (`limit_cost`, `LimitBarrier`, `Nearest`, and `WeightedSum`s of them; a user's
+    objective may add one). The search over swivel angles then costs every joint's two values
+    over the eight branches once, instead of every branch's seven (see `_search`).
+    """
+    direct = getattr(objective, "joint_terms", None)
+    return None if direct is None else direct(robot, joints)
+
+
 def of_joints(objective, robot: Robot, joints: list) -> jax.Array:
     """`objective(robot, q)` for `q` given as seven arrays of one shape (struct of arrays).
 
-    An objective with an `of_joints(robot, joints)` method (the separable ones here:
-    `limit_cost`, `LimitBarrier`, `Nearest`, and `WeightedSum`s of them) is evaluated on the
-    arrays as they are; any other on them stacked into `(..., 7)`. The first is what makes
-    the search over swivel angles fast: XLA's CPU loops over a minor axis of 7 stacked values
-    ran 17x slower than the seven separate arrays (measured on the development machine).
+    A separable objective (see `joint_terms`), or one with an `of_joints(robot, joints)` method,
+    is evaluated on the arrays as they are; any other on them stacked into `(..., 7)`. The
+    first is what makes the search over swivel angles fast: XLA's CPU loops over a minor axis
+    of 7 stacked values ran 17x slower than the seven separate arrays (measured on the
+    development machine).
     """
+    terms = joint_terms(objective, robot, joints)
+    if terms is not None:
+        return functools.reduce(jnp.add, terms)
     direct = getattr(objective, "of_joints", None)
     if direct is not None:
         return direct(robot, joints)
@@ -145,17 +163,13 @@ def _gram_det3(cols) -> jax.Array:
 # --- joint limits -----------------------------------------------------------------------------
 
 
-def _limit_cost_of_joints(robot: Robot, joints: list) -> jax.Array:
-    total = 0.0
-    for j, q in enumerate(joints):
-        x = _normalised(robot, q, j)
-        total = total + x * x
-    return total
+def _limit_cost_terms(robot: Robot, joints: list) -> list:
+    return [x * x for x in (_normalised(robot, q, j) for j, q in enumerate(joints))]
 
 
 @jax.jit
 def _limit_cost(robot: Robot, q: jax.Array) -> jax.Array:
-    return _limit_cost_of_joints(robot, unstack_joints(q))
+    return of_joints(limit_cost, robot, unstack_joints(q))
 
 
 def limit_cost(robot: Robot, q) -> jax.Array:
@@ -176,7 +190,7 @@ def limit_cost(robot: Robot, q) -> jax.Array:
     return _limit_cost(robot, q)
 
 
-limit_cost.of_joints = _limit_cost_of_joints  # see `of_joints`
+limit_cost.joint_terms = _limit_cost_terms  # separable: see `joint_terms`
 
 
 def _barrier_phi(h, delta) -> jax.Array:
@@ -190,20 +204,17 @@ def _barrier_phi(h, delta) -> jax.Array:
     return inside + beyond * (slope + 0.5 * curvature * beyond)
 
 
-def _limit_barrier_of_joints(barrier: LimitBarrier, robot: Robot, joints: list) -> jax.Array:
+def _limit_barrier_terms(barrier: LimitBarrier, robot: Robot, joints: list) -> list:
     dtype = joints[0].dtype
     margin = jnp.maximum(_param(barrier.margin, dtype), jnp.finfo(dtype).tiny)
     delta = jnp.maximum(_param(barrier.delta, dtype), jnp.finfo(dtype).eps)
-    total = 0.0
-    for j, q in enumerate(joints):
-        h = jnp.maximum(jnp.abs(_normalised(robot, q, j)) - (1 - margin), 0) / margin
-        total = total + _barrier_phi(h, delta)
-    return total
+    depth = lambda j, q: jnp.maximum(jnp.abs(_normalised(robot, q, j)) - (1 - margin), 0) / margin  # noqa: E731
+    return [_barrier_phi(depth(j, q), delta) for j, q in enumerate(joints)]
 
 
 @jax.jit
 def _limit_barrier(barrier: LimitBarrier, robot: Robot, q: jax.Array) -> jax.Array:
-    return _limit_barrier_of_joints(barrier, robot, unstack_joints(q))
+    return of_joints(barrier, robot, unstack_joints(q))
 
 
 @jax.tree_util.register_dataclass
@@ -248,28 +259,28 @@ class LimitBarrier:
         robot, q = _prepare(robot, q)
         return _limit_barrier(self, robot, q)
 
-    def of_joints(self, robot: Robot, joints: list) -> jax.Array:
-        """The cost of seven joint arrays (see `objectives.of_joints`)."""
-        return _limit_barrier_of_joints(self, robot, joints)
+    def joint_terms(self, robot: Robot, joints: list) -> list:
+        """The seven per-joint terms (see `objectives.joint_terms`)."""
+        return _limit_barrier_terms(self, robot, joints)
 
 
 # --- the nearest configuration --------------------------------------------------------------
 
 
-def _nearest_of_joints(obj: Nearest, joints: list) -> jax.Array:
+def _nearest_terms(obj: Nearest, joints: list) -> list:
     dtype = joints[0].dtype
     reference = _param(obj.reference, dtype)
     weights = None if obj.weights is None else _param(obj.weights, dtype)
-    total = 0.0
+    terms = []
     for j, q in enumerate(joints):
         d = q - reference[..., j]
-        total = total + (d * d if weights is None else weights[..., j] * d * d)
-    return total
+        terms.append(d * d if weights is None else weights[..., j] * d * d)
+    return terms
 
 
 @jax.jit
 def _nearest(obj: Nearest, q: jax.Array) -> jax.Array:
-    return _nearest_of_joints(obj, unstack_joints(q))
+    return of_joints(obj, None, unstack_joints(q))
 
 
 def _joint_array(x, name: str, least=None) -> np.ndarray:
@@ -322,9 +333,9 @@ class Nearest:
         q = _checks.joints(q)
         return _nearest(self, q)
 
-    def of_joints(self, robot: Robot, joints: list) -> jax.Array:
-        """The cost of seven joint arrays (see `objectives.of_joints`)."""
-        return _nearest_of_joints(self, joints)
+    def joint_terms(self, robot: Robot, joints: list) -> list:
+        """The seven per-joint terms (see `objectives.joint_terms`)."""
+        return _nearest_terms(self, joints)
 
 
 # --- manipulability ---------------------------------------------------------------------------
@@ -760,6 +771,19 @@ class WeightedSum:
         for weight, term in zip(self.weights, self.terms, strict=True):
             total = total + _param(weight, dtype) * of_joints(term, robot, joints)
         return total
+
+    def joint_terms(self, robot: Robot, joints: list) -> list | None:
+        """The seven per-joint sums of the terms' (see `objectives.joint_terms`), or None
+        where some term is not separable."""
+        dtype = joints[0].dtype
+        parts = [joint_terms(term, robot, joints) for term in self.terms]
+        if any(p is None for p in parts):
+            return None
+        weights = [_param(w, dtype) for w in self.weights]
+        return [
+            functools.reduce(jnp.add, [w * p[j] for w, p in zip(weights, parts, strict=True)])
+            for j in range(7)
+        ]
 
 
 def _weighted_sum_flatten(ws: WeightedSum):

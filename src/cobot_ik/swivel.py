@@ -60,8 +60,8 @@ DEFAULT_GRID = 48
 """Swivel angles of the ring the search evaluates (7.5° apart), besides the arc middles."""
 DEFAULT_RESTARTS = 3
 """Starts polished by Newton steps (over all branches together)."""
-DEFAULT_STEPS = 8
-"""Newton steps from each start."""
+DEFAULT_STEPS = 9
+"""Newton steps from each start (in float64: six in float32, then three in float64)."""
 
 
 class SwivelGrid(NamedTuple):
@@ -420,7 +420,8 @@ def solve(
         grid: swivel angles of the ring the search evaluates (>= 4), besides the middles of
             the arcs between limit roots.
         restarts: starts polished by Newton steps, over all branches together.
-        steps: Newton steps from each start.
+        steps: Newton steps from each start; with T in float64 the last three run in float64,
+            the others before them in float32 (`_search.FINE_STEPS`).
 
     Returns:
         `Solution(q, ok, status, swivel, branch, value)`: `q (..., 7)` rad, `swivel (...)` rad
