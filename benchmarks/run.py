@@ -45,7 +45,7 @@ def swivel_rows(n_optimize: int, n_solve: int, repeats: int, singles: int) -> li
     """Poses/s of the swivel choice on the iiwa 14, float64 (compilation excluded), each beside
     `ik` at the same batch in the same run: the repeats interleave all the cases, so that the
     ratio `ik / this` (the `ik` calls' worth per pose) is measured under one load. Then the
-    median of `singles` one-pose calls of `ik` and of each `solve` mode."""
+    median of `singles` one-pose calls of `ik` and of each `solve` mode, interleaved likewise."""
     robot = ck.IIWA14
     q = random_q(robot, max(n_optimize, n_solve), seed=1)
     T = jnp.asarray(ck.fk(robot, q))
@@ -90,15 +90,16 @@ def swivel_rows(n_optimize: int, n_solve: int, repeats: int, singles: int) -> li
         "solve (Nearest)": lambda i: ck.solve(robot, T[i], ck.objectives.Nearest(seeds[i])),
         "solve (objective=None)": lambda i: ck.solve(robot, T[i], None),
     }
-    single = {}
-    for name, fn in one.items():
+    # Interleaved too, so that a burst of load on the shared machine hits every mode alike.
+    for fn in one.values():
         jax.block_until_ready(fn(0))
-        ts = []
-        for i in range(singles):
+    ts = {name: [] for name in one}
+    for i in range(singles):
+        for name, fn in one.items():
             start = time.perf_counter()
             jax.block_until_ready(fn(i))
-            ts.append(time.perf_counter() - start)
-        single[name] = float(np.median(ts))
+            ts[name].append(time.perf_counter() - start)
+    single = {name: float(np.median(t)) for name, t in ts.items()}
     for row in rows:
         row["one_pose_us"] = None
     for name, seconds in single.items():
