@@ -238,10 +238,15 @@ def cobot_ik_peers(robot: ck.Robot) -> list[Peer]:
     nearest = Jitted(lambda T, seed: ck.solve(robot, T, ck.objectives.Nearest(seed)).q)
     any_solution = Jitted(lambda T: ck.solve(robot, T, None).q)
     ik = Jitted(lambda T, swivel, branch: ck.ik(robot, T, swivel, branch).q)
+    grid, restarts, steps = (
+        ck.swivel.DEFAULT_GRID,
+        ck.swivel.DEFAULT_RESTARTS,
+        ck.swivel.DEFAULT_STEPS,
+    )
     search = (
-        "all 8 branches on the closed form in θ: ring of 48 angles, the arcs between limit"
-        " roots, Newton polish on the exact feasible interval (grid 48, restarts 3, steps 8),"
-        " jax.jit, float64"
+        f"all 8 branches on the closed form in θ: ring of {grid} angles, the arcs between limit"
+        " roots, Newton polish on the exact feasible interval (grid"
+        f" {grid}, restarts {restarts}, steps {steps}), jax.jit, float64"
     )
     peers = []
     for s in SETS:
