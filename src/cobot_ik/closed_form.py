@@ -142,18 +142,27 @@ def joint_variants(robot: Robot, t: tuple) -> tuple:
     about the middle of its limits: `(q_j(branch 0's t_j), q_j(t_j + π or -t_j))`, from branch
     0's DH angles `t`. Branch b's joint j is variant `BRANCH_VARIANT[b, j]`."""
     mid = 0.5 * (robot.q_min + robot.q_max)
-    out = []
-    for j, tj in enumerate(t):
-        # The same expression as `analytic`: sign (σ t + shift - offset) with (σ, shift) =
-        # (1, 0) and (1, π) or (-1, 0), so that the values equal ik's bit for bit.
-        other = tj + PI if TANGENT[j] else -tj
-        out.append(
-            tuple(
-                wrap(robot.sign[..., j] * (x - robot.offset[..., j]), mid[..., j])
-                for x in (tj, other)
-            )
-        )
-    return tuple(out)
+    return tuple(
+        tuple(_robot_angle(robot, j, x, mid) for x in (tj, _other_variant(j, tj)))
+        for j, tj in enumerate(t)
+    )
+
+
+def _other_variant(j: int, tj):
+    """DH joint j's angle in the branches that flip it: `t + π` (tangent type) or `-t`."""
+    return tj + PI if TANGENT[j] else -tj
+
+
+def _robot_angle(robot: Robot, j: int, x, mid):
+    """DH angle `x` of joint j in the robot's convention, wrapped about `mid[j]`: the same
+    expression as `analytic`, sign (σ t + shift - offset) with (σ, shift) = (1, 0) and (1, π)
+    or (-1, 0), so that the values equal ik's bit for bit."""
+    return wrap(robot.sign[..., j] * (x - robot.offset[..., j]), mid[..., j])
+
+
+def _flipped(branch: jax.Array) -> jax.Array:
+    """`(..., 7)` bool: joint j of `branch` (an int array) is its other variant."""
+    return jnp.asarray(BRANCH_VARIANT, bool)[branch]
 
 
 def branch_joints(variants: tuple, branch: int) -> list:
@@ -163,7 +172,7 @@ def branch_joints(variants: tuple, branch: int) -> list:
 
 def select_branch(variants: tuple, branch: jax.Array) -> list:
     """The seven joint arrays of `branch` (an int array broadcast with the variants)."""
-    table = jnp.asarray(BRANCH_VARIANT, bool)[branch]  # (..., 7)
+    table = _flipped(branch)
     return [jnp.where(table[..., j], variants[j][1], variants[j][0]) for j in range(7)]
 
 
@@ -189,13 +198,12 @@ def branch_joints_at(robot: Robot, t: tuple, branch: jax.Array) -> list:
     """The seven joint arrays of `branch` (an int array broadcast with branch 0's DH angles
     `t`), equal to `select_branch(joint_variants(robot, t), branch)` bit for bit, for one wrap
     per joint instead of two."""
-    table = jnp.asarray(BRANCH_VARIANT, bool)[branch]  # (..., 7)
+    table = _flipped(branch)
     mid = 0.5 * (robot.q_min + robot.q_max)
-    out = []
-    for j, tj in enumerate(t):
-        x = jnp.where(table[..., j], tj + PI if TANGENT[j] else -tj, tj)
-        out.append(wrap(robot.sign[..., j] * (x - robot.offset[..., j]), mid[..., j]))
-    return out
+    return [
+        _robot_angle(robot, j, jnp.where(table[..., j], _other_variant(j, tj), tj), mid)
+        for j, tj in enumerate(t)
+    ]
 
 
 def _row_rates(row, c, s):
@@ -237,7 +245,7 @@ def dh_rates_at(k: Coefficients, c, s) -> tuple[list, list]:
 def branch_rates(robot: Robot, rates: list, branch: jax.Array) -> list:
     """Branch `branch`'s joint rates (robot convention) from branch 0's DH rates: a π shift
     keeps them, a sign flip (the other variant of q2, q4, q6) negates them."""
-    table = jnp.asarray(BRANCH_VARIANT, bool)[branch]
+    table = _flipped(branch)
     return [
         robot.sign[..., j] * (x if TANGENT[j] else jnp.where(table[..., j], -x, x))
         for j, x in enumerate(rates)
