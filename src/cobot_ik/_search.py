@@ -41,6 +41,7 @@ from . import _vec as v
 from ._chunk import map_in_chunks
 from ._srs import BRANCH_VARIANT, PI
 from .closed_form import (
+    Coefficients,
     branch_joints,
     branch_joints_at,
     branch_rates,
@@ -66,8 +67,11 @@ FINE_STEPS = 3
 float32 (three take a float32 optimum to float64's last digits: measured on 2,000 poses)."""
 
 CHUNK = 512
-"""Poses per chunk of the search: its `(points, branches, poses)` intermediates then stay in the
+"""Poses per chunk of the grid: its `(points, branches, poses)` intermediates then stay in the
 cache (measured on the development machine)."""
+POLISH_CHUNK = 8192
+"""Poses per chunk of the polish: its `(starts, poses)` arrays are small, and in chunks of
+`CHUNK` its loop spent more time starting its few dozen loops than in them."""
 
 
 class Found(NamedTuple):
@@ -84,6 +88,23 @@ class Found(NamedTuple):
     lo: jax.Array
     hi: jax.Array
     feasible: jax.Array
+
+
+class _Starts(NamedTuple):
+    """The grid stage's result per pose, for the polish: arrays `(c, K)` of the `K` starts
+    (θ, its first trust radius, its feasible interval `[lo, hi]`, `F` there (inf: no start),
+    its branch), the coefficients, and the point of least limit violation `(c,)` for poses
+    with no feasible start."""
+
+    theta: jax.Array
+    radius: jax.Array
+    lo: jax.Array
+    hi: jax.Array
+    value: jax.Array
+    branch: jax.Array
+    k: Coefficients
+    fallback_theta: jax.Array
+    fallback_branch: jax.Array
 
 
 def _joints_of(variants, spec) -> list:
@@ -124,8 +145,9 @@ def _violation(robot: Robot, joints: list) -> jax.Array:
     return total
 
 
-def _core(robot: Robot, T, objective, branch, grid: int, restarts: int, steps: int) -> Found:
-    """`Found` for poses `T (c, 4, 4)`; `branch` None (all eight) or an int array `(c,)`."""
+def _starts(robot: Robot, T, objective, branch, grid: int, restarts: int) -> _Starts:
+    """Steps 1-3 up to the starts, for poses `T (c, 4, 4)`; `branch` None (all eight) or an
+    int array `(c,)`."""
     dtype = T.dtype
     slots = tuple(range(8)) if branch is None else (branch,)
     k = coefficients(robot, T)
@@ -249,6 +271,41 @@ def _core(robot: Robot, T, objective, branch, grid: int, restarts: int, steps: i
     theta0 = jnp.clip(theta0 + jnp.clip(shift, -spacing, spacing), lo, hi)
     branch_of_start = slot if branch is None else jnp.broadcast_to(branch, slot.shape)
 
+    # No feasible start: the point of least limit violation.
+    def fallback():
+        penalty = jnp.stack([_violation(robot_g, js) for js in joints])  # (S, P, c)
+        _, best = v.first_min0(penalty.reshape((-1, *batch)))
+        b_ = best // points if branch is None else branch
+        return take(theta, (best % points)[None])[0], b_.astype(jnp.int32)
+
+    # (Both branches' results made to vary with the poses, as the search's do: under
+    # `shard_map` the branches of a `cond` must agree on that.)
+    feasible = jnp.any(jnp.isfinite(start_value), axis=0)
+    varying = lambda x: jnp.where(feasible, x, x)  # noqa: E731
+    fb_theta, fb_branch = jax.lax.cond(
+        jnp.all(feasible),
+        lambda: (varying(theta0[0]), varying(branch_of_start[0].astype(jnp.int32))),
+        lambda: tuple(map(varying, fallback())),
+    )
+    last = lambda x: jnp.moveaxis(x, 0, -1)  # noqa: E731 (c, K): the batch first, for chunks
+    return _Starts(
+        *map(last, (theta0, radius0, lo, hi, start_value, branch_of_start.astype(jnp.int32))),
+        k, fb_theta, fb_branch,
+    )  # fmt: skip
+
+
+def _polish(robot: Robot, objective, starts: _Starts, dtype, steps: int) -> Found:
+    """Steps 3-4 from the starts (`_Starts` of a chunk of poses) to the answer."""
+    first = lambda x: jnp.moveaxis(x, -1, 0)  # noqa: E731
+    theta0, radius0, lo, hi, start_value, branch_of_start = map(first, starts[:6])
+    k = starts.k
+    batch = theta0.shape[1:]
+    kk = jax.tree.map(lambda x: x[None], k)
+    low = jnp.float32 if dtype == jnp.float64 else dtype
+    robot_g = robot.astype(low)
+    k_g = jax.tree.map(lambda x: x.astype(low) if x.dtype == dtype else x, kk)
+    take = lambda x, i: jnp.take_along_axis(x.reshape((-1, *batch)), i, axis=0)  # noqa: E731
+
     # 4. Trust-region Newton steps with closed-form F' and F'' (downhill by the radius where
     # F'' <= 0), projected onto each start's feasible interval, so that an optimum on an
     # interval end is reached exactly. A trial that lowers F is the new centre and doubles the
@@ -318,24 +375,9 @@ def _core(robot: Robot, T, objective, branch, grid: int, restarts: int, steps: i
     found_branch = take(branch_of_start.astype(jnp.int32), pick)[0]
     feasible = jnp.isfinite(found_value)
 
-    # No feasible start: the point of least limit violation.
-    def fallback():
-        penalty = jnp.stack([_violation(robot_g, js) for js in joints])  # (S, P, c)
-        _, best = v.first_min0(penalty.reshape((-1, *batch)))
-        b_ = best // points if branch is None else branch
-        return take(theta, (best % points)[None])[0], b_.astype(jnp.int32)
-
-    # (Both branches' results made to vary with the poses, as the search's do: under
-    # `shard_map` the branches of a `cond` must agree on that.)
-    varying = lambda x: jnp.where(feasible, x, x)  # noqa: E731
-    fb_theta, fb_branch = jax.lax.cond(
-        jnp.all(feasible),
-        lambda: (varying(found_theta), varying(found_branch)),
-        lambda: tuple(map(varying, fallback())),
-    )
     return Found(
-        jnp.where(feasible, found_theta, fb_theta),
-        jnp.where(feasible, found_branch, fb_branch),
+        jnp.where(feasible, found_theta, starts.fallback_theta),
+        jnp.where(feasible, found_branch, starts.fallback_branch),
         found_value,
         jnp.where(feasible, take(lo, pick)[0], -jnp.inf),
         jnp.where(feasible, take(hi, pick)[0], jnp.inf),
@@ -344,17 +386,27 @@ def _core(robot: Robot, T, objective, branch, grid: int, restarts: int, steps: i
 
 
 def search(robot: Robot, T, objective, branch, grid: int, restarts: int, steps: int, per_pose=()):
-    """`Found` for poses `T (..., 4, 4)`, in chunks of `CHUNK` poses (inside `jit`; robot in
-    T's dtype). `branch`: None for all eight, or an int array broadcast with the batch.
-    `per_pose`: `(leaves, rebuild)` for an objective whose numbers carry the batch axes:
-    `rebuild(leaves)` gives the objective for a chunk of them (each leaf `(..., 7)`)."""
+    """`Found` for poses `T (..., 4, 4)` (inside `jit`; robot in T's dtype): the grid in chunks
+    of `CHUNK` poses, the polish in chunks of `POLISH_CHUNK`. `branch`: None for all eight, or
+    an int array broadcast with the batch. `per_pose`: `(leaves, rebuild)` for an objective
+    whose numbers carry the batch axes: `rebuild(leaves)` gives the objective for a chunk of
+    them (each leaf `(..., 7)`)."""
     leaves, rebuild = per_pose if per_pose else ((), None)
+    objective_of = lambda leaves: rebuild(leaves) if rebuild else objective  # noqa: E731
+    given = () if branch is None else (branch,)
 
-    def run(T, *rest):
-        b = rest[0] if branch is not None else None
-        obj = rebuild(rest[1 if branch is not None else 0 :]) if rebuild else objective
-        return _core(robot, T, obj, b, grid, restarts, steps)
+    def start(T, *rest):
+        b = rest[0] if given else None
+        return _starts(robot, T, objective_of(rest[len(given) :]), b, grid, restarts)
 
-    args = (T,) + ((branch,) if branch is not None else ()) + tuple(leaves)
-    cores = (2,) + ((0,) if branch is not None else ()) + (1,) * len(leaves)
-    return map_in_chunks(run, args, cores, chunk=CHUNK)
+    args = (T, *given, *leaves)
+    starts = map_in_chunks(start, args, (2,) + (0,) * len(given) + (1,) * len(leaves), CHUNK)
+    flat, tree = jax.tree.flatten(starts)
+    ndim = T.ndim - 2
+
+    def finish(*rest):
+        starts = jax.tree.unflatten(tree, rest[: len(flat)])
+        return _polish(robot, objective_of(rest[len(flat) :]), starts, T.dtype, steps)
+
+    cores = tuple(x.ndim - ndim for x in flat) + (1,) * len(leaves)
+    return map_in_chunks(finish, (*flat, *leaves), cores, POLISH_CHUNK)

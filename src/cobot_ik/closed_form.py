@@ -130,6 +130,11 @@ def dh_angles_at(k: Coefficients, c, s) -> tuple:
     r = [_affine(row, c, s) for row in k.rows[:13]]
     (c1, s1), (c2, s2), (c3, s3), _ = shoulder_sines(r[0:3], r[3:6], tiny)
     (c5, s5), (c6, s6), (c7, s7) = wrist_sines(r[6:13], tiny)
+    # Stored before the angles: XLA splits each `atan2` into several loops, and each of them
+    # would otherwise recompute the rows and the normalisations it reads (a third of `solve`).
+    c1, s1, c2, s2, c3, s3, c5, s5, c6, s6, c7, s7 = v.materialize(
+        (c1, s1, c2, s2, c3, s3, c5, s5, c6, s6, c7, s7)
+    )
     t1, t2, t3 = _math.atan2(s1, c1), _math.atan2(s2, c2), _math.atan2(s3, c3)
     t5, t6, t7 = _math.atan2(s5, c5), _math.atan2(s6, c6), _math.atan2(s7, c7)
     # Stored: each angle is read by both of its variants in every branch (`joint_variants`).
