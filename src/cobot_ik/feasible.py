@@ -21,20 +21,19 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from . import _checks, _math
 from . import _vec as v
-from ._srs import PI
+from ._srs import BRANCH_VARIANT, PI
 from .closed_form import (
     ROOTS,
     Coefficients,
-    branch_joints,
     coefficients,
     dh_angles_at,
     inside_limits,
     joint_variants,
     limit_roots,
-    select_branch,
 )
 from .robot import Robot
 from .status import Status
@@ -112,11 +111,12 @@ def arcs(robot: Robot, k: Coefficients) -> Arcs:
 
 
 def arc_states(robot: Robot, k: Coefficients, a: Arcs) -> jax.Array:
-    """`(ROOTS, 14, ...)` bool: on arc k, variant `2 j + v` of joint j lies within its limits.
+    """`(ROOTS, ...)` int32 masks: bit `2 j + v` of `states[k]` is set where, on arc k, variant
+    v of joint j lies within its limits (see `branch_states`).
 
     The closed form is evaluated once, at the middle of the longest arc (at least 2π / 24 from
     every root, so that the limit test there is clear); every other arc's state follows by the
-    parity of the crossings between the two arcs (each root flips one variant).
+    parity of the crossings between the two arcs (each root flips one variant's bit).
     """
     i = _rows(a.start)
     _, longest = v.first_min0(-jnp.where(i < a.n, a.end - a.start, -1.0))
@@ -124,25 +124,38 @@ def arc_states(robot: Robot, k: Coefficients, a: Arcs) -> jax.Array:
     ref = jnp.where(a.n == 0, 0.0, jnp.take_along_axis(a.middle, longest, axis=0)[0])
     s, c = _math.sincos(ref)
     inside = inside_limits(robot, joint_variants(robot, dh_angles_at(k, c, s)))
-    ref_state = jnp.stack(jnp.broadcast_arrays(*[x for pair in inside for x in pair]))
-    variant = jnp.arange(14, dtype=jnp.int8).reshape((1, 14) + (1,) * a.n.ndim)
-    # Crossings in roots 1..k (root 0 separates arc n - 1 from arc 0), as 0/1 bytes.
-    crossing = ((a.flip[:, None] == variant) & (i[:, None] > 0)).astype(jnp.int8)
+    bits = [
+        x.astype(jnp.int32) << (2 * j + w)
+        for j, pair in enumerate(inside)
+        for w, x in enumerate(pair)
+    ]
+    ref_state = functools.reduce(jnp.bitwise_or, bits)
+    # Crossings in roots 1..k (root 0 separates arc n - 1 from arc 0).
+    flip = a.flip.astype(jnp.int32)
+    crossing = jnp.where((flip >= 0) & (i > 0), jnp.left_shift(1, jnp.maximum(flip, 0)), 0)
     parity = v.scan0(jnp.bitwise_xor, crossing, 0)
-    at_ref = jnp.take_along_axis(
-        parity, jnp.broadcast_to(longest[:, None], (1, *parity.shape[1:])), axis=0
+    at_ref = jnp.take_along_axis(parity, longest, axis=0)
+    return v.materialize(parity ^ at_ref ^ ref_state[None])
+
+
+def _branch_masks() -> np.ndarray:
+    """`(8,)` int32: the bits of `arc_states` that branch b needs (its seven variants)."""
+    return np.array(
+        [sum(1 << (2 * j + int(BRANCH_VARIANT[b, j])) for j in range(7)) for b in range(8)],
+        np.int32,
     )
-    return v.materialize((parity ^ at_ref) != ref_state[None].astype(jnp.int8))
 
 
 def branch_states(states: jax.Array, branch=None) -> jax.Array:
-    """Every joint of a branch within its limits on each arc: `(ROOTS, 8, ...)` for all eight
-    branches, or `(ROOTS, ...)` for `branch`, an int array of the batch."""
-    joint = [(states[:, 2 * j], states[:, 2 * j + 1]) for j in range(7)]
+    """Every joint of a branch within its limits on each arc, from `arc_states`' masks:
+    `(ROOTS, 8, ...)` for all eight branches, or `(ROOTS, ...)` for `branch`, an int array of
+    the batch."""
+    masks = _branch_masks()
     if branch is None:
-        ok = [functools.reduce(jnp.logical_and, branch_joints(joint, b)) for b in range(8)]
-        return jnp.stack(ok, axis=1)
-    return functools.reduce(jnp.logical_and, select_branch(joint, branch))
+        need = masks.reshape((1, 8) + (1,) * (states.ndim - 1))
+        return (states[:, None] & need) == need
+    need = jnp.asarray(masks)[branch]
+    return (states & need) == need
 
 
 class Runs(NamedTuple):
@@ -163,9 +176,21 @@ class Runs(NamedTuple):
     whole: jax.Array
 
 
-def runs(a: Arcs, arc_ok: jax.Array) -> Runs:
-    """The feasible intervals from the feasibility of the arcs, `arc_ok (ROOTS, ...)` (arcs
-    k >= n ignored; axes between the first and the batch axes, e.g. branches, allowed)."""
+class RunMarks(NamedTuple):
+    """The arcs at which the feasible intervals (runs of feasible arcs) start and stop, arrays
+    `(ROOTS, ...)` with the axes of the arcs' feasibility: `ok` (arcs k >= n False), `start`
+    and `stop` (the first and the last arc of a run), `whole` (every swivel angle feasible:
+    then no arc starts or stops a run)."""
+
+    ok: jax.Array
+    start: jax.Array
+    stop: jax.Array
+    whole: jax.Array
+
+
+def run_marks(a: Arcs, arc_ok: jax.Array) -> RunMarks:
+    """`RunMarks` from the feasibility of the arcs, `arc_ok (ROOTS, ...)` (arcs k >= n
+    ignored; axes between the first and the batch axes, e.g. branches, allowed)."""
     extra = arc_ok.ndim - a.start.ndim
     n = a.n.reshape((1,) * extra + a.n.shape)
     i = _rows(arc_ok)
@@ -176,16 +201,23 @@ def runs(a: Arcs, arc_ok: jax.Array) -> Runs:
     before = jnp.where(i == 0, ok_last & (n > 0), v.shift(ok, 1, False))
     after = jnp.where(i == n - 1, ok[:1], v.shift(ok, -1, False))
     starts, stops = ok & ~before, ok & ~after
-    index = i.astype(jnp.int8)
-    first = v.scan0(jnp.maximum, jnp.where(starts, index, -1).astype(jnp.int8), -1)
-    last = v.scan0(jnp.minimum, jnp.where(stops, index, ROOTS).astype(jnp.int8), ROOTS, True)
+    whole = ok[0] & (~jnp.any(starts, axis=0) | (n == 0))
+    return RunMarks(ok, starts & ~whole, stops & ~whole, whole)
+
+
+def runs(a: Arcs, arc_ok: jax.Array) -> Runs:
+    """The feasible intervals from the feasibility of the arcs, `arc_ok (ROOTS, ...)` (arcs
+    k >= n ignored; axes between the first and the batch axes, e.g. branches, allowed)."""
+    m = run_marks(a, arc_ok)
+    index = _rows(m.ok).astype(jnp.int8)
+    first = v.scan0(jnp.maximum, jnp.where(m.start, index, -1).astype(jnp.int8), -1)
+    last = v.scan0(jnp.minimum, jnp.where(m.stop, index, ROOTS).astype(jnp.int8), ROOTS, True)
     # Arcs before the first start belong to the run that comes round from the last start, and
     # arcs after the last stop to the run that goes round to the first stop.
     last_start, first_stop = first[-1:], last[:1]
-    whole = ok[0] & ((last_start[0] < 0) | (n == 0))
     first = jnp.where(first < 0, last_start - ROOTS, first).astype(jnp.int8)
     last = jnp.where(last >= ROOTS, first_stop + ROOTS, last).astype(jnp.int8)
-    return Runs(*v.materialize((ok, starts & ~whole, first, last, whole)))
+    return Runs(*v.materialize((m.ok, m.start, first, last, m.whole)))
 
 
 def run_ends(a: Arcs, first: jax.Array, last: jax.Array, whole: jax.Array):
@@ -205,18 +237,16 @@ def run_ends(a: Arcs, first: jax.Array, last: jax.Array, whole: jax.Array):
     return jnp.where(whole, -jnp.inf, lo), jnp.where(whole, jnp.inf, hi)
 
 
-def run_spans(a: Arcs, r: Runs) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """`(lo, hi, at_end)` of the runs of `runs(a, ok)` with `ok (ROOTS, B, ...)`, read at each
-    run's last arc without gathering the angles (`run_ends` gathers them for given runs): the
-    start of the run an arc belongs to is the latest run start at or before it (the starts
-    ascend), or, before the first start, the last one less 2π (that run comes round the
-    circle); its end is the arc's own end where `at_end`, the run's last arc (False for a
-    whole circle). `lo`, `hi` are meaningful only where `at_end`; arrays `(ROOTS, B, ...)`."""
-    rows = _rows(r.ok).astype(jnp.int8)
-    begun = v.scan0(jnp.maximum, jnp.where(r.start, a.start[:, None], -jnp.inf), -jnp.inf)
+def run_spans(a: Arcs, m: RunMarks) -> tuple[jax.Array, jax.Array]:
+    """`(lo, hi)` of the runs marked by `run_marks(a, ok)` with `ok (ROOTS, B, ...)`, read at
+    each run's last arc (where `m.stop`) without gathering the angles (`run_ends` gathers them
+    for given runs): the start of the run an arc belongs to is the latest run start at or
+    before it (the starts ascend), or, before the first start, the last one less 2π (that run
+    comes round the circle); its end is the arc's own end. Meaningful only where `m.stop`;
+    arrays `(ROOTS, B, ...)`."""
+    begun = v.scan0(jnp.maximum, jnp.where(m.start, a.start[:, None], -jnp.inf), -jnp.inf)
     lo = jnp.where(begun == -jnp.inf, begun[-1:] - 2 * PI, begun)
-    hi = jnp.broadcast_to(a.end[:, None], lo.shape)
-    return lo, hi, r.ok & (r.last == rows) & ~r.whole
+    return lo, jnp.broadcast_to(a.end[:, None], lo.shape)
 
 
 def intervals(a: Arcs, r: Runs) -> SwivelIntervals:

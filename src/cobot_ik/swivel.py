@@ -38,8 +38,8 @@ from . import _vec as v
 from ._chunk import aligned_call, map_in_chunks
 from ._srs import PI, wrap
 from .analytic import ik_one_branch
-from .closed_form import ROOTS, coefficients
-from .feasible import arc_states, arcs, branch_states, reached, run_spans, runs
+from .closed_form import coefficients
+from .feasible import arc_states, arcs, branch_states, reached, run_marks, run_spans
 from .objectives import limit_cost
 from .robot import Robot
 from .status import Status
@@ -62,6 +62,9 @@ DEFAULT_RESTARTS = 3
 """Starts polished by Newton steps (over all branches together)."""
 DEFAULT_STEPS = 9
 """Newton steps from each start (in float64: six in float32, then three in float64)."""
+WIDEST_CHUNK = 2048
+"""Poses per chunk of `solve(objective=None)`: 0.89x the time of chunks of 512 and 0.69x that
+of one chunk of 10^4 (same-process A/B on the development machine)."""
 
 
 class SwivelGrid(NamedTuple):
@@ -255,6 +258,18 @@ def _prepare(T):
     return T
 
 
+def _checked(out, T):
+    """`out` (a `Solution` or `SwivelOptimum` of poses `T`); outside `jit`, a `ValueError` that
+    says what is wrong where the computation flagged a pose INVALID_INPUT (its values are
+    checked in the graph, as `ik` does, instead of by a pass over `T` before it: that pass cost
+    more than a tenth of `solve(objective=None)`)."""
+    if _checks.is_concrete(out.status, T):
+        if np.any(np.asarray(out.status) & int(Status.INVALID_INPUT)):
+            _checks.pose_values(T, "T")
+            raise ValueError("T must hold finite rigid transforms.")  # pragma: no cover
+    return out
+
+
 def _found(robot, T, dynamic, key, branch, grid, restarts, steps) -> _search.Found:
     """The search on the concrete values (no derivatives through it)."""
     fixed = jax.lax.stop_gradient((robot, T, dynamic))
@@ -325,25 +340,23 @@ def _solve_jit(robot, T, dynamic, key, grid, restarts, steps) -> tuple[Solution,
 def _any_jit(robot, T) -> tuple[Solution, _Widest]:
     """The middle of the widest feasible interval over the eight branches."""
     robot = _unfolded(robot.astype(T.dtype))
-    return map_in_chunks(lambda T: _widest(robot, T), (T,), (2,), chunk=_search.CHUNK)
+    return map_in_chunks(lambda T: _widest(robot, T), (T,), (2,), chunk=WIDEST_CHUNK)
 
 
 def _widest(robot, T) -> tuple[Solution, _Widest]:
     k = coefficients(robot, T)
     a = arcs(robot, k)
-    r = runs(a, branch_states(arc_states(robot, k, a)) & reached(k))  # (ROOTS, 8, ...)
-    lo, hi, at_end = run_spans(a, r)
-    # The widest run over the arcs and branches; a whole circle last (width 2π, θ = 0).
-    width = jnp.concatenate(
-        [jnp.where(at_end, hi - lo, -1.0), jnp.where(r.whole, 2 * PI, -1.0)[None]]
-    )
-    lo = jnp.concatenate([lo, jnp.full_like(lo[:1], -jnp.inf)])
-    hi = jnp.concatenate([hi, jnp.full_like(hi[:1], jnp.inf)])
+    r = run_marks(a, branch_states(arc_states(robot, k, a)) & reached(k))  # (ROOTS, 8, ...)
+    lo, hi = run_spans(a, r)
+    # The widest bounded run over the arcs and branches; a whole circle first (width 2π, θ = 0).
     flat = lambda x: x.reshape((-1, *x.shape[2:]))  # noqa: E731
-    widest, best = v.first_min0(-flat(width))
+    widest, best = v.first_min0(-flat(jnp.where(r.stop, hi - lo, -1.0)))
     take = lambda x: jnp.take_along_axis(flat(x), best[None], axis=0)[0]  # noqa: E731
-    half, lo, hi, whole = -0.5 * widest, take(lo), take(hi), best >= ROOTS * 8
-    branch = (best % 8).astype(jnp.int32)
+    whole = jnp.any(r.whole, axis=0)
+    _, whole_branch = v.first_min0(jnp.where(r.whole, 0, 1).astype(jnp.int8))
+    half = jnp.where(whole, PI, -0.5 * widest)
+    lo, hi = jnp.where(whole, -jnp.inf, take(lo)), jnp.where(whole, jnp.inf, take(hi))
+    branch = jnp.where(whole, whole_branch, best % 8).astype(jnp.int32)
     feasible = half >= 0
     bounded = feasible & ~whole
     theta = jnp.where(bounded, 0.5 * (jnp.where(bounded, lo, 0) + jnp.where(bounded, hi, 0)), 0.0)
@@ -438,14 +451,14 @@ def solve(
     Gradients with respect to `T` (and the robot and the objective's numbers) are those of the
     exact optimum, by implicit differentiation (see the module doc); zero where `ok` is False.
     """
-    T = _prepare(T)
+    T = _checks.pose(T, "T")
     if objective is None:
-        return _solved(lambda robot, T, _: _any_jit(robot, T), None, (robot, T, ()))
+        return _checked(_solved(lambda r, T, _: _any_jit(r, T), None, (robot, T, ())), T)
     _check_settings(grid, restarts, steps)
     _per_pose(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
     dynamic, key = split_objective(objective)
     settings = (key, int(grid), int(restarts), int(steps))
-    return _solved(_solve_jit, key, (robot, T, dynamic), *settings)
+    return _checked(_solved(_solve_jit, key, (robot, T, dynamic), *settings), T)
 
 
 @functools.partial(jax.jit, static_argnums=(4, 5, 6, 7))
@@ -493,7 +506,7 @@ def optimize_swivel(
     Gradients with respect to `T` (and the robot and the objective's numbers) are those of
     the exact optimum, by implicit differentiation (see the module doc).
     """
-    T = _prepare(T)
+    T = _checks.pose(T, "T")
     branch = _checks.branch(branch)
     _check_settings(grid, restarts, steps)
     branch = jnp.broadcast_to(branch, jnp.broadcast_shapes(branch.shape, T.shape[:-2]))
@@ -501,7 +514,7 @@ def optimize_swivel(
     _per_pose(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
     dynamic, key = split_objective(objective)
     settings = (key, int(grid), int(restarts), int(steps))
-    return _solved(_optimize_jit, key, (robot, T, dynamic), branch, *settings)
+    return _checked(_solved(_optimize_jit, key, (robot, T, dynamic), branch, *settings), T)
 
 
 # --- the brute force ----------------------------------------------------------------------------
@@ -535,7 +548,7 @@ def swivel_grid(robot: Robot, T, n: int, objective=limit_cost, *, branch=0) -> S
     Returns:
         `SwivelGrid(swivel (n,), value (..., n), q (..., n, 7), ok (..., n))`.
     """
-    T = _prepare(T)
+    T = _checks.pose(T, "T")
     branch = _checks.branch(branch)
     if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
         raise ValueError(f"n must be a positive integer, got {n!r}.")
