@@ -444,9 +444,9 @@ def solve(
         `Status.NO_FEASIBLE_SOLUTION`; `q` is then finite (the candidate of least limit
         violation).
 
-    Cost (iiwa 14, float64, batch 10^4, 2 CPU cores with AVX2; see `make bench`): about 52
-    `ik` calls' worth per pose with `limit_cost`, 54 with `Nearest`, 12 without objective; one
-    pose 1.2-2x a one-pose `ik`.
+    Cost (iiwa 14, float64, batch 10^4, 2 CPU cores with AVX2; see `make bench`): about 31
+    `ik` calls' worth per pose with `limit_cost` (140 k poses/s), 34 with `Nearest`, 11 without
+    objective; one pose 1.1-1.9x a one-pose `ik`.
 
     Gradients with respect to `T` (and the robot and the objective's numbers) are those of the
     exact optimum, by implicit differentiation (see the module doc); zero where `ok` is False.
