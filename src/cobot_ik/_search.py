@@ -23,6 +23,10 @@ branches b it is given and the feasible swivel angles, in four steps:
 Where no swivel angle of any branch is feasible, the answer is the point of step 2 with the
 least limit violation (then `feasible` is False).
 
+Steps 1-3 up to the starts run in chunks of `CHUNK` poses, whose `(points, branches, poses)`
+arrays stay in the cache; the polish and step 4 in chunks of `POLISH_CHUNK`, whose
+`(starts, poses)` arrays are small.
+
 Everything here is a function of concrete poses without derivatives: `swivel.solve` adds the
 implicit derivative of the optimum.
 """

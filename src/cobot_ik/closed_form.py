@@ -131,7 +131,7 @@ def dh_angles_at(k: Coefficients, c, s) -> tuple:
     (c1, s1), (c2, s2), (c3, s3), _ = shoulder_sines(r[0:3], r[3:6], tiny)
     (c5, s5), (c6, s6), (c7, s7) = wrist_sines(r[6:13], tiny)
     # Stored before the angles: XLA splits each `atan2` into several loops, and each of them
-    # would otherwise recompute the rows and the normalisations it reads (a third of `solve`).
+    # would otherwise recompute the rows and the normalisations it reads (a quarter of `solve`).
     c1, s1, c2, s2, c3, s3, c5, s5, c6, s6, c7, s7 = v.materialize(
         (c1, s1, c2, s2, c3, s3, c5, s5, c6, s6, c7, s7)
     )
