@@ -267,6 +267,8 @@ def _checked(out, T):
         if np.any(np.asarray(out.status) & int(Status.INVALID_INPUT)):
             _checks.pose_values(T, "T")
             raise ValueError("T must hold finite rigid transforms.")  # pragma: no cover
+    elif _checks.is_concrete(T):  # concrete poses, traced answer (a derivative in the robot)
+        _checks.pose_values(T, "T")
     return out
 
 
