@@ -10,6 +10,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .status import Status
+
 
 def is_concrete(*xs) -> bool:
     """True when no argument is a tracer (so its values can be read)."""
@@ -79,6 +81,19 @@ def pose_values(T, name: str = "T") -> None:
     row_error = np.abs(t[..., 3, :] - np.array([0, 0, 0, 1])).max()
     if row_error > tol:
         raise ValueError(f"{name}[..., 3, :] must be (0, 0, 0, 1), off by {row_error:.2e}.")
+
+
+def explain_flagged(status, T, finite_too: tuple = ()) -> None:
+    """Outside `jit`, where `status` (int `Status` flags) marks a pose INVALID_INPUT (the
+    solvers check the values in the graph), raise the `ValueError` that says what is wrong:
+    an array of `finite_too` (`(array, name)` pairs) not finite, else `T` (poses) not finite
+    rigid transforms. Nothing under a trace."""
+    if is_concrete(status, T, *(x for x, _ in finite_too)):
+        if np.any(np.asarray(status) & int(Status.INVALID_INPUT)):
+            for x, name in finite_too:
+                finite(x, name)
+            pose_values(T, "T")
+            raise ValueError("T must hold finite rigid transforms.")  # pragma: no cover
 
 
 def branch(b) -> jax.Array:

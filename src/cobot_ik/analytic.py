@@ -26,7 +26,6 @@ import functools
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 from . import _checks, _math
 from . import _vec as v
@@ -168,11 +167,7 @@ def _pose_and_swivel(T, swivel):
 
 def _raise_if_invalid(sol: IKSolution, T: jax.Array, swivel: jax.Array) -> IKSolution:
     """Outside `jit`, turn an INVALID_INPUT flag into a `ValueError` that says what is wrong."""
-    if _checks.is_concrete(sol.status, T, swivel):
-        if np.any(np.asarray(sol.status) & int(Status.INVALID_INPUT)):
-            _checks.finite(swivel, "swivel")
-            _checks.pose_values(T, "T")
-            raise ValueError("T must hold finite rigid transforms.")  # pragma: no cover
+    _checks.explain_flagged(sol.status, T, ((swivel, "swivel"),))
     return sol
 
 

@@ -263,10 +263,8 @@ def _checked(out, T):
     says what is wrong where the computation flagged a pose INVALID_INPUT (its values are
     checked in the graph, as `ik` does, instead of by a pass over `T` before it: that pass cost
     more than a tenth of `solve(objective=None)`)."""
-    if _checks.is_concrete(out.status, T):
-        if np.any(np.asarray(out.status) & int(Status.INVALID_INPUT)):
-            _checks.pose_values(T, "T")
-            raise ValueError("T must hold finite rigid transforms.")  # pragma: no cover
+    if _checks.is_concrete(out.status):
+        _checks.explain_flagged(out.status, T)
     elif _checks.is_concrete(T):  # concrete poses, traced answer (a derivative in the robot)
         _checks.pose_values(T, "T")
     return out
