@@ -286,30 +286,65 @@ def test_nearest_finds_the_global_minimum_over_branches():
     )
 
 
-def test_any_solution_is_the_middle_of_the_widest_interval():
-    T = _poses(300, seed=23)
-    sol = ck.solve(ROBOT, T, None)
+def _check_widest_middle(robot, T):
+    """`solve(objective=None)` on poses `T` of in-limit configurations: ok, in limits, and the
+    middle of the widest interval of `feasible_swivel` over the branches (a whole circle
+    counts 2π, at θ = 0), where that interval is unique."""
+    sol = ck.solve(robot, T, None)
     assert np.all(np.asarray(sol.ok))
     q = np.asarray(sol.q)
-    assert np.all((q >= np.asarray(ROBOT.q_min)) & (q <= np.asarray(ROBOT.q_max)))
-    np.testing.assert_allclose(np.asarray(ck.fk(ROBOT, sol.q)), np.asarray(T), atol=1e-12)
+    assert np.all((q >= np.asarray(robot.q_min)) & (q <= np.asarray(robot.q_max)))
+    np.testing.assert_allclose(np.asarray(ck.fk(robot, sol.q)), np.asarray(T), atol=1e-12)
     widths, middles = [], []
     for b in range(8):
-        iv = ck.feasible_swivel(ROBOT, T, b)
+        iv = ck.feasible_swivel(robot, T, b)
         width = np.where(np.asarray(iv.valid), np.asarray(iv.hi - iv.lo), -1.0)
         width = np.where(np.asarray(iv.whole)[:, None], 2 * np.pi, width)
         k = np.argmax(width, axis=-1)
         widths.append(np.take_along_axis(width, k[:, None], -1)[:, 0])
-        middles.append(0.5 * np.take_along_axis(np.asarray(iv.lo + iv.hi), k[:, None], -1)[:, 0])
+        middle = 0.5 * np.take_along_axis(np.asarray(iv.lo + iv.hi), k[:, None], -1)[:, 0]
+        middles.append(np.where(np.asarray(iv.whole), 0.0, middle))
     widths, middles = np.array(widths), np.array(middles)
     branch = np.argmax(widths, axis=0)
     unique = np.sort(widths, axis=0)[-2] < np.max(widths, axis=0) - 1e-9
     np.testing.assert_array_equal(np.asarray(sol.branch)[unique], branch[unique])
     expected = middles[branch, np.arange(len(branch))]
     gap = np.abs((np.asarray(sol.swivel) - expected + np.pi) % (2 * np.pi) - np.pi)
-    assert gap[unique].max() < 1e-9
-    # value: the half-width, the swivel margin on either side.
+    assert gap[unique].max(initial=0.0) < 1e-9
+    # value: the half-width, the swivel margin on either side (π for a whole circle).
     np.testing.assert_allclose(np.asarray(sol.value)[unique], widths.max(0)[unique] / 2, atol=1e-9)
+    return unique, widths
+
+
+def test_any_solution_is_the_middle_of_the_widest_interval():
+    unique, _ = _check_widest_middle(ROBOT, _poses(300, seed=23))
+    assert unique.sum() > 150  # (other poses have the same widest interval in two branches)
+
+
+def test_any_solution_on_arms_with_whole_circles_and_lopsided_limits():
+    """Arms on which some branches are feasible at every swivel angle (q1, q3, q5, q7 free)
+    and arms with lopsided limits, whose widest interval often comes round the end of the
+    circle: the same middle of the widest interval as `feasible_swivel`'s."""
+    limit = np.asarray(ROBOT.q_max)
+    free = np.array([1, 0, 1, 0, 1, 0, 1], bool)
+    arms = [
+        ROBOT.replace(q_min=-np.where(free, np.pi, limit), q_max=np.where(free, np.pi, limit)),
+        ROBOT.replace(
+            q_min=-limit * np.array([1, 0.3, 1, 1, 0.2, 1, 1]),
+            q_max=limit * np.array([0.2, 1, 1, 0.5, 1, 1, 0.1]),
+        ),
+        make_random_robot(7).replace(  # (signs, offsets, base and tool)
+            q_min=-limit * np.array([0.4, 1, 0.3, 0.8, 1, 0.5, 1]),
+            q_max=limit * np.array([1, 0.6, 1, 0.9, 0.3, 1, 0.7]),
+        ),
+    ]
+    checked = []
+    for arm in arms:
+        q = random_q(arm, 200, seed=31)
+        unique, widths = _check_widest_middle(arm, np.asarray(ck.fk(arm, q)))
+        checked.append((unique.sum(), np.sum(np.max(widths, axis=0) == 2 * np.pi)))
+    (_, whole), *lopsided = checked
+    assert whole > 0 and all(unique > 100 for unique, _ in lopsided), checked
 
 
 def test_every_mode_flags_unreachable_poses_and_stays_finite():

@@ -237,16 +237,83 @@ def run_ends(a: Arcs, first: jax.Array, last: jax.Array, whole: jax.Array):
     return jnp.where(whole, -jnp.inf, lo), jnp.where(whole, jnp.inf, hi)
 
 
-def run_spans(a: Arcs, m: RunMarks) -> tuple[jax.Array, jax.Array]:
-    """`(lo, hi)` of the runs marked by `run_marks(a, ok)` with `ok (ROOTS, B, ...)`, read at
-    each run's last arc (where `m.stop`) without gathering the angles (`run_ends` gathers them
-    for given runs): the start of the run an arc belongs to is the latest run start at or
-    before it (the starts ascend), or, before the first start, the last one less 2π (that run
-    comes round the circle); its end is the arc's own end. Meaningful only where `m.stop`;
-    arrays `(ROOTS, B, ...)`."""
-    begun = v.scan0(jnp.maximum, jnp.where(m.start, a.start[:, None], -jnp.inf), -jnp.inf)
-    lo = jnp.where(begun == -jnp.inf, begun[-1:] - 2 * PI, begun)
-    return lo, jnp.broadcast_to(a.end[:, None], lo.shape)
+class Widest(NamedTuple):
+    """The widest feasible interval of each pose over the eight branches (`widest_run`),
+    arrays of the batch shape: `width` (rad; -1 where none is feasible), its ends `lo < hi`
+    (rad, unwrapped as `SwivelIntervals`'; meaningful where `width >= 0` and not `whole`), its
+    `branch` (int32) and `whole`: some branch is feasible at every swivel angle (then `branch`
+    is the first such)."""
+
+    width: jax.Array
+    lo: jax.Array
+    hi: jax.Array
+    branch: jax.Array
+    whole: jax.Array
+
+
+def widest_run(a: Arcs, states: jax.Array, live: jax.Array) -> Widest:
+    """The widest run of feasible arcs over the eight branches, from `arc_states`' masks
+    (`(ROOTS, ...)`) and `live` (`(...)` bool, the pose is reached at all).
+
+    One pass over the arcs in order, carrying for each branch the start of the current run
+    and the widest run so far (arrays of `(8, ...)`, never `(ROOTS, 8, ...)`): a run is
+    measured at its last arc, from its first arc's start to the last arc's end. The run
+    through arc 0 may come round from the end of the circle; it is measured after the pass,
+    when the last run start is known. Of equally wide runs the first in the order (last arc,
+    branch) is taken, as `run_marks` would mark them.
+    """
+    n = a.n
+    shape = (8, *n.shape)
+    need = jnp.asarray(_branch_masks()).reshape((8,) + (1,) * n.ndim)
+
+    def ok_at(i):  # (8, ...): every joint of each branch within its limits on arc i
+        if i >= ROOTS:
+            return jnp.zeros(shape, bool)
+        return ((states[i] & need) == need) & (live & (i < jnp.maximum(n, 1)))
+
+    ok0 = ok_at(0)
+    start = jnp.full(shape, -jnp.inf, a.start.dtype)  # of the current run (arcs 1.. only)
+    width, lo, last = jnp.full(shape, -1.0, a.start.dtype), jnp.zeros(shape, a.start.dtype), 0
+    head, head_hi, head_last = ok0, jnp.zeros(shape, a.start.dtype), 0  # the run through arc 0
+    started, ok_last = jnp.zeros(shape, bool), ok0
+    before, ok = ok0, ok0
+    for i in range(ROOTS):
+        after = ok_at(i + 1)
+        stop = ok & ~jnp.where(i == n - 1, ok0, after)  # (arc n - 1 is followed by arc 0)
+        if i > 0:
+            begins = ok & ~before
+            started = started | begins
+            start = jnp.where(begins, a.start[i], start)
+            ok_last = jnp.where(i == n - 1, ok, ok_last)
+        head_stop = stop & head
+        head_hi = jnp.where(head_stop, a.end[i], head_hi)
+        head_last = jnp.where(head_stop, i, head_last)
+        wider = stop & ~head & (a.end[i] - start > width)
+        head = head & ~stop
+        width = jnp.where(wider, a.end[i] - start, width)
+        lo = jnp.where(wider, start, lo)
+        last = jnp.where(wider, i, last)
+        before, ok = ok, after
+    # The run through arc 0 starts there, unless the last arc is feasible too: then it comes
+    # round from the last run start (less 2π). With no other start, the circle is whole.
+    first_start = ok0 & ~(ok_last & (n > 0))
+    whole = ok0 & ((~first_start & ~started) | (n == 0))
+    head_lo = jnp.where(first_start, a.start[0], start - 2 * PI)
+    wider = ok0 & ~head & (head_hi - head_lo >= width)  # (its last arc comes first)
+    width = jnp.where(wider, head_hi - head_lo, width)
+    lo = jnp.where(wider, head_lo, lo)
+    last = jnp.where(wider, head_last, last)
+    # Over the branches: the widest, the first (last arc, branch) of equals.
+    widest = jnp.max(width, axis=0)
+    order = last * 8 + _rows(width)
+    best = jnp.min(jnp.where(width == widest, order, 8 * ROOTS), axis=0)
+    branch = best % 8
+    lo = jnp.take_along_axis(lo, branch[None], axis=0)[0]
+    hi = jnp.take_along_axis(a.end, (best // 8)[None], axis=0)[0]
+    any_whole = jnp.any(whole, axis=0)
+    _, whole_branch = v.first_min0(jnp.where(whole, 0, 1).astype(jnp.int8))
+    branch = jnp.where(any_whole, whole_branch, branch).astype(jnp.int32)
+    return Widest(widest, lo, hi, branch, any_whole)
 
 
 def intervals(a: Arcs, r: Runs) -> SwivelIntervals:

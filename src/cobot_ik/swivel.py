@@ -34,12 +34,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _checks, _implicit, _search
-from . import _vec as v
 from ._chunk import aligned_call, map_in_chunks
 from ._srs import PI, wrap
 from .analytic import ik_one_branch
 from .closed_form import coefficients
-from .feasible import arc_states, arcs, branch_states, reached, run_marks, run_spans
+from .feasible import arc_states, arcs, reached, widest_run
 from .objectives import limit_cost
 from .robot import Robot
 from .status import Status
@@ -346,19 +345,11 @@ def _any_jit(robot, T) -> tuple[Solution, _Widest]:
 def _widest(robot, T) -> tuple[Solution, _Widest]:
     k = coefficients(robot, T)
     a = arcs(robot, k)
-    r = run_marks(a, branch_states(arc_states(robot, k, a)) & reached(k))  # (ROOTS, 8, ...)
-    lo, hi = run_spans(a, r)
-    # The widest bounded run over the arcs and branches; a whole circle first (width 2π, θ = 0).
-    flat = lambda x: x.reshape((-1, *x.shape[2:]))  # noqa: E731
-    widest, best = v.first_min0(-flat(jnp.where(r.stop, hi - lo, -1.0)))
-    take = lambda x: jnp.take_along_axis(flat(x), best[None], axis=0)[0]  # noqa: E731
-    whole = jnp.any(r.whole, axis=0)
-    _, whole_branch = v.first_min0(jnp.where(r.whole, 0, 1).astype(jnp.int8))
-    half = jnp.where(whole, PI, -0.5 * widest)
-    lo, hi = jnp.where(whole, -jnp.inf, take(lo)), jnp.where(whole, jnp.inf, take(hi))
-    branch = jnp.where(whole, whole_branch, best % 8).astype(jnp.int32)
+    w = widest_run(a, arc_states(robot, k, a), reached(k))
+    half = jnp.where(w.whole, PI, 0.5 * w.width)  # (a whole circle: width 2π, θ = 0)
+    lo, hi, branch = jnp.where(w.whole, -jnp.inf, w.lo), jnp.where(w.whole, jnp.inf, w.hi), w.branch
     feasible = half >= 0
-    bounded = feasible & ~whole
+    bounded = feasible & ~w.whole
     theta = jnp.where(bounded, 0.5 * (jnp.where(bounded, lo, 0) + jnp.where(bounded, hi, 0)), 0.0)
     sol = ik_one_branch(robot, T, theta, branch)
     ok = feasible & sol.ok
