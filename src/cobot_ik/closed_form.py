@@ -50,7 +50,6 @@ from ._srs import (
     shoulder_sines,
     tolerances,
     wrap,
-    wrist_dots,
     wrist_sines,
 )
 from .robot import Robot
@@ -75,17 +74,36 @@ ROOTS = 4 * len(_DEPENDENT)
 """Limit roots per pose: six joints, two limits, two roots each (24)."""
 
 
-def _rows_at(x: Elbow, rot7: v.Frame, c, s) -> tuple:
-    """The sixteen `ROWS` at `e = c n1 + s m` (any `c, s`: every row is affine in them)."""
-    z2, d = x.elbow_vectors(c, s)
-    w = v.cross(x.n2, v.lincomb(c, x.n1, s, x.m))
-    # Frame 3 = (d, -z2, -w); frame 4 after the constant q4.
-    x4 = v.lincomb(x.c4, d, -x.s4, z2)
-    y4 = v.scale(-1, w)
-    z4 = v.lincomb(x.s4, d, x.c4, z2)
-    x7, y7, _ = rot7
-    dots = wrist_dots((x4, y4, z4), rot7)
-    return (*z2, *d, *dots, w[2], v.dot(z4, x7), v.dot(z4, y7))
+def _row_terms(x: Elbow, rot7: v.Frame, e: v.Vec | None = None) -> tuple:
+    """The sixteen `ROWS`' terms in `e` at a vector `e` (their part linear in
+    `e = cos θ n1 + sin θ m`), or with `e=None` their constant part (the rows at `e = 0`).
+
+    Frame 3 is `(d, -z2, -w)` with `z2 = c_α n2 + s_α e`, `d = s_α n2 - c_α e`, `w = n2 × e`, and
+    frame 4 follows by the constant q4: `x4 = c4 d - s4 z2`, `y4 = -w`, `z4 = s4 d + c4 z2`. Each
+    of z2, d, x4 and z4 is a multiple of n2 plus a multiple of e, and w has no constant part, so
+    each part is a few dot products of n2 (or e, and w) with the flange axes."""
+    x7, y7, z7 = rot7
+    if e is None:
+        u, k_z2, k_d, w = x.n2, x.c_al, x.s_al, None
+    else:
+        u, k_z2, k_d, w = e, x.s_al, -x.c_al, v.cross(x.n2, e)
+    k_x4, k_z4 = x.c4 * k_d - x.s4 * k_z2, x.s4 * k_d + x.c4 * k_z2
+    ux, uy, uz = v.dot(u, x7), v.dot(u, y7), v.dot(u, z7)
+    if w is None:
+        zero = jnp.zeros_like(ux)
+        y4_dots, w_z = (zero, zero, zero), zero
+    else:  # y4 = -w
+        y4_dots, w_z = (-v.dot(w, x7), -v.dot(w, y7), -v.dot(w, z7)), w[2]
+    # R_7^4's entries (`_srs.wrist_dots`): r11 r12 r13 = x4 · (x7, y7, z7), r21 r22 r23 = y4 · ...,
+    # r33 = z4 · z7; then z3's z component (-w_z) and z4 · x7, z4 · y7.
+    return (
+        *v.scale(k_z2, u),
+        *v.scale(k_d, u),
+        k_x4 * ux, k_x4 * uy, k_x4 * uz,
+        *y4_dots,
+        k_z4 * uz,
+        w_z, k_z4 * ux, k_z4 * uy,
+    )  # fmt: skip
 
 
 class Coefficients(NamedTuple):
@@ -102,11 +120,9 @@ def coefficients(robot: Robot, T: jax.Array) -> Coefficients:
     rot, p, invalid = pose_entries(T)
     rot, p7 = remove_base_tool(robot, rot, p)
     x = elbow_circle(robot, rot[2], p7, tiny * (robot.d3 + robot.d5))
-    zero = 0.0 * x.n1[0]
-    at_0 = _rows_at(x, rot, zero, zero)  # the constant part: e = 0
-    at_n1 = _rows_at(x, rot, 1.0, zero)  # θ = 0
-    at_m = _rows_at(x, rot, zero, 1.0)  # θ = π/2
-    rows = tuple((m - c, n - c, c) for c, n, m in zip(at_0, at_n1, at_m, strict=True))
+    # row = a sin θ + b cos θ + c: a from e = m, b from e = n1, c the constant part.
+    parts = (_row_terms(x, rot, x.m), _row_terms(x, rot, x.n1), _row_terms(x, rot))
+    rows = tuple(zip(*parts, strict=True))
     flags = (
         jnp.where(x.c4_raw > 1 + reach_tol, int(Status.UNREACHABLE_FAR), 0)
         | jnp.where(x.c4_raw < -1 - reach_tol, int(Status.UNREACHABLE_NEAR), 0)
