@@ -40,11 +40,15 @@ def _mapped_regions() -> int:
 
 
 def _map_limit() -> int:
+    """The kernel's limit on a process's mapped regions (Linux's default elsewhere)."""
     try:
         with open("/proc/sys/vm/max_map_count") as f:
             return int(f.read())
     except (OSError, ValueError):
         return 65530
+
+
+_MAP_LIMIT = _map_limit()  # (read once, not after every test)
 
 
 @pytest.fixture(autouse=True)
@@ -57,5 +61,5 @@ def _bounded_code_mappings():
     mapped, the compiled programs are dropped (`jax.clear_caches`; later tests compile what
     they need again)."""
     yield
-    if _mapped_regions() > _map_limit() // 2:
+    if _mapped_regions() > _MAP_LIMIT // 2:
         jax.clear_caches()
