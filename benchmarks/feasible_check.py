@@ -24,7 +24,6 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import cobot_ik as ck  # noqa: E402
-from cobot_ik.analytic import _ik_all  # noqa: E402
 from common import random_q  # noqa: E402
 
 ROBOTS = {"paper": ck.PAPER_ARM, "iiwa7": ck.IIWA7, "iiwa14": ck.IIWA14}
@@ -38,7 +37,7 @@ def _wrapped(x):
 def _sample_block(robot, T, iv, theta):
     """Mismatches of one pose `T (4, 4)` with intervals `iv` of shape `(8, 12)` at the angles
     `theta (S,)`."""
-    ok = _ik_all(robot, T[None], theta).ok  # (S, 8)
+    ok = ck.ik_all(robot, T[None], theta).ok  # (S, 8)
     inside = ck.SwivelIntervals(*(x[None] for x in iv)).contains(theta[:, None])  # (S, 8)
     t = theta[:, None, None]
     near = (_wrapped(t - iv.lo) < STEP) | (_wrapped(t - iv.hi) < STEP)

@@ -6,15 +6,15 @@ import numpy as np
 import pytest
 
 import cobot_ik as ck
-from cobot_ik import paper
-from cobot_ik.tracking import _wrist_jacobian_soa
+from cobot_ik import _srs, paper
+from cobot_ik.integrators import INTEGRATORS
 
 from helpers import random_q
 
 
 def test_geometric_j5_equals_jacfwd(robot):
     q = random_q(robot, 20, seed=30)
-    _, cols, _ = _wrist_jacobian_soa(robot, tuple(jnp.asarray(q[:, i]) for i in range(4)))
+    cols = _srs.upper_arm(robot, tuple(jnp.asarray(q[:, i]) for i in range(4))).cols
     J = np.stack([np.stack(c, -1) for c in cols], -1)  # (20, 3, 4), paper frame
     base = np.asarray(robot.base)[:3, :3]
     np.testing.assert_allclose(base @ J, ck.wrist_jacobian(robot, q[:, :4]), atol=1e-14)
@@ -109,6 +109,24 @@ def test_bad_arguments_raise():
         exp.run(dt=0.01, gain=300.0, integrator="rk4")
     with pytest.raises(ValueError, match="q0"):
         ck.track(exp.robot, exp.path, np.zeros(6))
+
+
+@pytest.mark.parametrize("name", list(INTEGRATORS))
+def test_every_registered_integrator_is_stable_just_below_its_bound_and_refused_at_it(name):
+    """The registry's bound is the one `track` checks, and the discrete error dynamics of the
+    step are stable below it: 200 steps from a 1 cm start error at K dt = 0.95 bound."""
+    exp = paper.rectilinear()
+    bound = INTEGRATORS[name].stable_gain_step
+    dt = 1e-3
+    with pytest.raises(ValueError, match=f"below {bound}"):
+        ck.track(exp.robot, exp.path, integrator=name, dt=dt, gain=1.001 * bound / dt, steps=3)
+    q0 = np.array(ck.ik(exp.robot, exp.path.pose(0.0), 0.0).q)
+    q0[1] += 0.02  # about 1 cm at the wrist
+    res = ck.track(
+        exp.robot, exp.path, q0, integrator=name, dt=dt, gain=0.95 * bound / dt, steps=200
+    )
+    assert float(res.wrist_error[0]) > 5e-3
+    assert float(res.wrist_error[-1]) < 1e-6
 
 
 def test_joint_limit_avoidance_keeps_a_joint_away_from_its_limit():

@@ -10,12 +10,29 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from . import _math
 from .status import Status
 
 
 def is_concrete(*xs) -> bool:
     """True when no argument is a tracer (so its values can be read)."""
     return not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(xs))
+
+
+def is_numeric(value) -> bool:
+    """True for a value a user gives as numbers (Python numbers, lists of them, NumPy and JAX
+    arrays), not for a tracer."""
+    if isinstance(value, jax.core.Tracer):
+        return False
+    if isinstance(value, jax.Array | np.ndarray | float | int | np.floating | np.integer):
+        return True
+    if isinstance(value, list | tuple):
+        try:
+            np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            return False
+        return True
+    return False
 
 
 def float_array(x, name: str, dtype=None) -> jax.Array:
@@ -32,11 +49,6 @@ def float_array(x, name: str, dtype=None) -> jax.Array:
 def finite(x: jax.Array, name: str) -> None:
     if is_concrete(x) and not np.all(np.isfinite(np.asarray(x))):
         raise ValueError(f"{name} must be finite (found NaN or inf).")
-
-
-def orthonormal_tol(dtype) -> float:
-    """Tolerance on `|RᵀR - I|` and the last row of a pose: 1e-6 (float64), 1e-4 (float32)."""
-    return 1e-6 if jnp.finfo(dtype).bits >= 64 else 1e-4
 
 
 def joints(q, name: str = "q", n: int = 7, dtype=None) -> jax.Array:
@@ -62,13 +74,13 @@ def pose(T, name: str = "T") -> jax.Array:
 
 def pose_values(T, name: str = "T") -> None:
     """Raise `ValueError` unless every `T[..., :, :]` is a finite rigid transform (within
-    `orthonormal_tol`: `|RᵀR - I|`, the last row (0, 0, 0, 1), and det R > 0)."""
+    `tolerances(dtype).orthonormal`: `|RᵀR - I|`, the last row (0, 0, 0, 1), and det R > 0)."""
     t = np.asarray(T)
     if not np.all(np.isfinite(t)):
         raise ValueError(f"{name} must be finite (found NaN or inf).")
     if not t.size:
         return
-    tol = orthonormal_tol(t.dtype)
+    tol = _math.tolerances(t.dtype).orthonormal
     rot = t[..., :3, :3]
     gram_error = np.abs(np.einsum("...ki,...kj->...ij", rot, rot) - np.eye(3)).max()
     if gram_error > tol:

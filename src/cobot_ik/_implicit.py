@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.custom_derivatives import SymbolicZero
 
+from ._math import tolerances
 from .analytic import ik_one_branch
 
 __all__ = ["Live", "float0_like", "live", "middle_tangent", "optimum_tangent"]
@@ -94,7 +95,7 @@ def _end_tangent(robot, q, q_theta, q_dot):
     j = jnp.argmin(gap, axis=-1)[..., None]
     slope = jnp.take_along_axis(q_theta, j, axis=-1)[..., 0]
     moved = jnp.take_along_axis(q_dot, j, axis=-1)[..., 0]
-    steep = jnp.abs(slope) > 64 * jnp.finfo(q.dtype).eps
+    steep = jnp.abs(slope) > tolerances(q.dtype).limit
     return jnp.where(steep, -moved / jnp.where(steep, slope, 1), 0)
 
 
@@ -103,7 +104,7 @@ def optimum_tangent(phi, x: Live, theta, branch, lo, hi, ok):
     (all of the poses' batch shape; `ok` where the optimum is feasible, else zero tangents).
     `phi(x, q)` is the objective with its numbers taken from x."""
     dtype = theta.dtype
-    tiny = 64 * float(jnp.finfo(dtype).eps)
+    tiny = tolerances(dtype).limit
     ones = jnp.ones_like(theta)
     primal = x.primal
 

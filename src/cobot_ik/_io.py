@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._checks import orthonormal_tol
+from ._math import tolerances
 from .robot import IIWA7, IIWA14, PAPER_ARM, Robot
 
 POSITION_COLUMNS = ("x", "y", "z")
@@ -65,7 +65,7 @@ def check_poses(T: np.ndarray, where: str, rows: np.ndarray | None = None) -> np
         raise InputError(f"{where}: {name(int(np.argmin(finite)))} holds NaN or inf.")
     if not len(T):
         return T
-    tol = orthonormal_tol(np.float64)
+    tol = tolerances(np.float64).orthonormal
     R = T[:, :3, :3]
     gram = np.abs(np.einsum("nki,nkj->nij", R, R) - np.eye(3)).max(axis=(1, 2))
     row = np.abs(T[:, 3, :] - np.array([0.0, 0.0, 0.0, 1.0])).max(axis=1)

@@ -1,4 +1,9 @@
-"""A vectorisable `atan2`.
+"""Numerics by dtype: the tolerance table, and a vectorisable `atan2` and `sincos`.
+
+`tolerances(dtype)` is the one place where thresholds are derived from a dtype's precision;
+every solver reads its fields by name.
+
+A vectorisable `atan2`:
 
 XLA's CPU backend lowers `atan2` to a scalar library call, which costs about 10 ns per element
 and keeps the whole fusion around it from vectorising. This one is built from multiplications,
@@ -12,9 +17,55 @@ about one ulp of π). The derivative is the exact one, `(x dy - y dx) / (x² + y
 
 from __future__ import annotations
 
+import functools
+from typing import NamedTuple
+
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+
+class Tolerances(NamedTuple):
+    """The thresholds of one dtype (`eps` its machine epsilon), all dimensionless."""
+
+    eps: float
+    """Machine epsilon."""
+    smallest: float
+    """The smallest normal number: a floor for divisors and for parameters that must be > 0."""
+    tiny: float
+    """16 eps: where formulas switch to their continuation (normalising a vector of length
+    below it, dividing by a sine below it); times a length for lengths."""
+    singular: float
+    """sqrt(eps): a sine below it is flagged singular (16x for sin q4, which is read from
+    cos q4 and so carries sqrt(eps) noise)."""
+    reach: float
+    """256 eps: the slack of the reach test on cos q4."""
+    limit: float
+    """64 eps: the slack of the joint limits (rad), and the smallest slope an implicit
+    tangent divides by."""
+    orthonormal: float
+    """On `|RᵀR - I|` and the last row of a pose: 1e-6 (float64), 1e-4 (float32)."""
+    end_slack: float
+    """0.01 sqrt(eps) (rad): how far past a limit an optimum may be and still be taken as
+    lying on it (then differentiated as a limit-bound optimum)."""
+
+
+@functools.cache
+def tolerances(dtype) -> Tolerances:
+    """The `Tolerances` of a floating dtype (float32 or float64)."""
+    info = jnp.finfo(dtype)
+    eps = float(info.eps)
+    return Tolerances(
+        eps=eps,
+        smallest=float(info.tiny),
+        tiny=16 * eps,
+        singular=eps**0.5,
+        reach=256 * eps,
+        limit=64 * eps,
+        orthonormal=1e-6 if info.bits >= 64 else 1e-4,
+        end_slack=0.01 * float(np.sqrt(info.eps)),  # (the square root in the dtype)
+    )
+
 
 _TAN_PI_8 = 0.41421356237309504880
 # Cephes atan.c: atan(t) = t + t z P(z) / Q(z), z = t², |t| <= tan(π/8), relative error 1e-16.

@@ -31,13 +31,13 @@ MAX_FRAMES = 400
 _CHUNK = 256  # link_frames runs on blocks of this many configurations: one compilation for all n
 _LINK = "#3b5b92"
 _CIRCLE = dict(color="tab:orange", linestyle="--", linewidth=1.3)
-_AXIS_COLORS = ("tab:red", "tab:green", "tab:blue")
+AXIS_COLORS = ("tab:red", "tab:green", "tab:blue")
 
 
 # --------------------------------------------------------------------------- geometry
 
 
-def _joint_array(q, name: str, shapes: str) -> np.ndarray:
+def joint_array(q, name: str, shapes: str) -> np.ndarray:
     """`q` as a floating NumPy array whose last axis has length 7."""
     q = np.asarray(q)
     if not np.issubdtype(q.dtype, np.floating):
@@ -47,7 +47,7 @@ def _joint_array(q, name: str, shapes: str) -> np.ndarray:
     return q
 
 
-def _frames(robot: Robot, q: np.ndarray) -> np.ndarray:
+def frames_of(robot: Robot, q: np.ndarray) -> np.ndarray:
     """`(n, 7, 4, 4)` float64: `link_frames` of `q (n, 7)`, computed on zero-padded blocks of
     `_CHUNK` configurations so that every `n` reuses one compiled function."""
     n = q.shape[0]
@@ -71,7 +71,7 @@ class _Arm:
     """
 
     def __init__(self, robot: Robot, q: np.ndarray):
-        frames = _frames(robot, q.reshape(-1, 7))
+        frames = frames_of(robot, q.reshape(-1, 7))
         base = np.asarray(robot.base, float)
         tool = np.asarray(robot.tool, float)
         origins = frames[:, [0, 2, 4, 6]][..., :3, 3]  # frame k at index k - 1: O1 = O2, O3, O5, O7
@@ -175,7 +175,7 @@ def _triad(origin: np.ndarray, axes: np.ndarray, length: float) -> list[np.ndarr
 
 def _draw_base(ax, arm: _Arm, length: float) -> None:
     for k, seg in enumerate(_triad(arm.base[:3, 3], arm.base[:3, :3], length)):
-        _line(ax, seg, color=_AXIS_COLORS[k], linewidth=1.5, alpha=0.5, gid=f"base {'xyz'[k]}")
+        _line(ax, seg, color=AXIS_COLORS[k], linewidth=1.5, alpha=0.5, gid=f"base {'xyz'[k]}")
 
 
 class _Skeleton:
@@ -221,7 +221,7 @@ class _Skeleton:
         )
         self.axes = [
             _line(
-                ax, seg, color=_AXIS_COLORS[k], linewidth=2.2, alpha=alpha, gid=f"flange {'xyz'[k]}"
+                ax, seg, color=AXIS_COLORS[k], linewidth=2.2, alpha=alpha, gid=f"flange {'xyz'[k]}"
             )
             for k, seg in enumerate(_triad(p[4], arm.flange[i], frame_length))
         ]
@@ -355,7 +355,7 @@ def robot_skeleton(
     Returns:
         The figure (axes in metres).
     """
-    q = _joint_array(q, "q", "(7,) or (k, 7)")
+    q = joint_array(q, "q", "(7,) or (k, 7)")
     if q.ndim > 2:
         raise ValueError(f"q must have shape (7,) or (k, 7) (joint angles, rad), got {q.shape}.")
     arm = _Arm(robot, q.reshape(-1, 7))
@@ -442,7 +442,7 @@ def configurations(
     Returns:
         The figure (axes in metres).
     """
-    q = _joint_array(q, "q", "(n, 7)")
+    q = joint_array(q, "q", "(n, 7)")
     if q.ndim != 2 or q.shape[0] < 1:
         raise ValueError(f"q must have shape (n, 7) (joint angles, rad), got {q.shape}.")
     n = q.shape[0]
@@ -525,7 +525,7 @@ def animate(
         The `matplotlib.animation.FuncAnimation` (its figure is `anim._fig`); in a notebook
         show it with `IPython.display.HTML(anim.to_jshtml())`.
     """
-    q = _joint_array(q, "q", "(n, 7)")
+    q = joint_array(q, "q", "(n, 7)")
     if q.ndim != 2 or q.shape[0] < 1:
         raise ValueError(f"q must have shape (n, 7) (joint angles, rad), got {q.shape}.")
     if int(every) < 1:

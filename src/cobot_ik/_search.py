@@ -319,7 +319,7 @@ def _polish(robot: Robot, objective, starts: _Starts, dtype, steps: int) -> Foun
     # again, in T's dtype.
     def polish(k, robot, th, r, lo, hi, steps):
         """`(th, best_th, best_F, F)`: `steps` steps from `th` in th's dtype."""
-        eps = float(jnp.finfo(th.dtype).eps)
+        eps = _math.tolerances(th.dtype).eps
 
         def F(th, derivatives=False):
             s, c = _math.sincos(th)

@@ -1,21 +1,32 @@
-"""The geometry of the SRS chain that the solvers share, written once.
+"""The geometry of the SRS chain, written once: every solver reads the paper's equations here.
 
-Struct-of-arrays throughout (see `_vec`): vectors are tuples of arrays of the batch shape.
+Struct-of-arrays throughout (see `_vec`): vectors are tuples of arrays of the batch shape,
+rotations tuples of their three columns. The paper's equations and where they are written:
 
-    tolerances         the switching and flagging thresholds of a dtype
-    wrap               an angle into (center - π, center + π]
-    pose_entries       the columns and position of T, checked (INVALID_INPUT)
-    remove_base_tool   base⁻¹ · T · tool⁻¹, the pose of the paper's frame 7
-    elbow_circle       eqs. 5-8: the wrist centre, cos/sin q4 and the elbow circle's frame
+    eq. 1        DH transform of one joint      `_vec.dh_step`, `_vec.rz_step` (in `chain_from`)
+    eq. 2        the chain T_1^0 .. T_7^0       `paper_chain`, `chain_from`
+    eq. 3        theta_dh from the robot's q    `dh_angles` (`sign * q + offset`)
+    eq. 4        wrist centre from frame 4      `wrist_center`
+    eq. 5        wrist centre from the flange   `wrist_of_flange`
+    eqs. 6-8     the elbow and its circle       `elbow_circle`, `Elbow.elbow_vectors`
+    eqs. 9-11    the shoulder (q1, q2)          `shoulder_sines`
+    eq. 12       frame 4 from frames 2 and 3    (`analytic`: two `lincomb`s of frame 2)
+    eq. 13       q3 and the wrist q5..q7        `shoulder_sines`, `wrist_dots`, `wrist_sines`
+    eqs. 14, 15  the Jacobian columns, J5       `joint_axes`, `jacobian_columns`, `upper_arm`
+    eqs. 17-19   the DLS tracker                `_dls` (on `_vec.gram`, `_vec.solve3`)
+
+and the maps and sets around them:
+
+    apply_base, apply_tool, world_point, remove_base_tool    the paper's frame and the world's
     swivel_reference   n1 = n2 × z0 / |n2 × z0|, continued on the z0 axis
-    shoulder_sines     eqs. 9-11 and 13 (from frame 2): (c1, s1), (c2, s2), (c3, s3)
-    wrist_dots         the entries of R_7^4 = R_4ᵀ R_7 that the wrist solve reads
-    wrist_sines        the wrist solve: (c5, s5), (c6, s6), (c7, s7) from those entries
+    pose_entries       the columns and position of T, checked (INVALID_INPUT)
+    wrap, wrap_near    an angle into (center - π, center + π], or nearest to a reference
     BRANCH_SIGN, BRANCH_SHIFT, BRANCH_VARIANT   how the 8 branches follow from branch 0
 
-`analytic.ik` evaluates the chain at one swivel angle from the vectors; `closed_form` evaluates
-the same angle formulas on entries that are affine in (cos θ, sin θ). Both call
-`shoulder_sines` and `wrist_sines`, so the two agree to rounding.
+The thresholds of each dtype are `_math.tolerances`. `analytic.ik` evaluates the chain at one
+swivel angle from the vectors; `closed_form` evaluates the same angle formulas on entries that
+are affine in (cos θ, sin θ). Both call `shoulder_sines` and `wrist_sines`, so the two agree to
+rounding.
 """
 
 from __future__ import annotations
@@ -27,26 +38,153 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _checks
+from . import _math
 from . import _vec as v
 from .robot import Robot
 
 PI = float(np.pi)
 
 
-def tolerances(dtype) -> tuple[float, float, float, float]:
-    """(tiny, singular, reach, limit) for `dtype`: where formulas switch to their continuation,
-    where a singularity is flagged (a sine below `singular`; `16 singular` for sin q4, which is
-    read from cos q4 and so carries sqrt(eps) noise), the slack of the reach test on `cos q4`,
-    and of the limits."""
-    eps = float(jnp.finfo(dtype).eps)
-    return 16 * eps, eps**0.5, 256 * eps, 64 * eps
+IDENTITY: v.Frame = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))  # type: ignore[assignment]
+ORIGIN: v.Vec = (0.0, 0.0, 0.0)  # type: ignore[assignment]
+E_Z: v.Vec = (0.0, 0.0, 1.0)  # type: ignore[assignment]
+SIN_ALPHA = (1.0, 1.0, -1.0, 1.0, -1.0, 1.0)
+"""sin(alpha_i) of Table 1 for the joints with alpha = ±π/2 (joint 7 has alpha = 0)."""
+
+
+# --- the chain (eqs. 1-5) ---------------------------------------------------------------------
+
+
+def dh_angles(robot: Robot, q, first: int = 0):
+    """The paper's DH angles `theta_dh = sign * q + offset` of joints `first + 1 ..`.
+
+    `q`: an array `(..., n)` (returns `(..., n)`), or a sequence of `n` arrays (returns a list:
+    struct of arrays, nothing stacked).
+    """
+    if isinstance(q, list | tuple):
+        return [robot.sign[..., i] * a + robot.offset[..., i] for i, a in enumerate(q, start=first)]
+    n = q.shape[-1]
+    return robot.sign[..., first : first + n] * q + robot.offset[..., first : first + n]
+
+
+def paper_chain(robot: Robot, theta, n: int) -> list[tuple[v.Frame, v.Vec]]:
+    """Frames `T_1^0 .. T_n^0` of the paper's chain (no base, no tool) as (columns, origin).
+
+    `theta`: DH angles, an array `(..., >= n)` or a sequence of `n` arrays.
+    """
+    angles = theta if isinstance(theta, list | tuple) else [theta[..., i] for i in range(n)]
+    return chain_from(robot, IDENTITY, ORIGIN, angles[:n], 0)
+
+
+def chain_from(robot: Robot, frame: v.Frame, origin: v.Vec, angles, first: int) -> list:
+    """Frames `T_{first+1}^0 ..` of the paper's chain from `T_first^0 = (frame, origin)` and the
+    DH angles of joints `first + 1 ..` (a sequence of arrays)."""
+    d = {0: robot.d1, 2: robot.d3, 4: robot.d5, 6: robot.d7}  # the nonzero d_i of Table 1
+    out = []
+    # Stored once: every later entry of the chain uses every earlier sine and cosine, and XLA's
+    # CPU loops would recompute them for each (see `v.materialize`).
+    sines = v.materialize([_math.sincos(a) for a in angles])
+    for i, (s, c) in enumerate(sines, start=first):
+        if i in d:  # eq. 1: the translation d_i runs along the previous z axis
+            origin = v.add(origin, v.scale(d[i], frame[2]))
+        frame = v.dh_step(frame, c, s, SIN_ALPHA[i]) if i < 6 else v.rz_step(frame, c, s)
+        out.append((frame, origin))
+    return out
+
+
+def wrist_center(robot: Robot, frame4: v.Frame, o4: v.Vec) -> v.Vec:
+    """r5 = O4 + d5 z4 (eq. 4), from frame 4 `(columns, origin)` of the chain."""
+    return v.add(o4, v.scale(robot.d5, frame4[2]))
+
+
+def wrist_of_flange(robot: Robot, z7: v.Vec, p7: v.Vec) -> v.Vec:
+    """r5 = p7 - d7 z7 (eq. 5), from the paper's flange axis and origin; linear, so it maps a
+    flange velocity `(ż7, ṗ7)` onto ṙ5 too."""
+    return v.sub(p7, v.scale(robot.d7, z7))
+
+
+def shoulder_to(robot: Robot, p: v.Vec) -> v.Vec:
+    """`p - r2`: from the shoulder r2 = (0, 0, d1) of the paper's frame to `p`."""
+    return (p[0], p[1], p[2] - robot.d1)
+
+
+# --- the Jacobian (eqs. 14, 15) ---------------------------------------------------------------
+
+
+def joint_axes(chain: list, n: int) -> list[tuple[v.Vec, v.Vec]]:
+    """`(z_{k-1}, O_{k-1})` for joints k = 1..n: joint k turns about the z axis of DH frame
+    k - 1 through its origin (frame 0 is the paper's base frame)."""
+    return [(E_Z, ORIGIN)] + [(f[2], o) for f, o in chain[: n - 1]]
+
+
+def jacobian_columns(axes: list, p: v.Vec, sign=None, angular: bool = True) -> list[tuple]:
+    """The geometric Jacobian's columns at the point `p` for revolute joints with `axes`
+    (`joint_axes`): `s_k [z × (p - O); z]`, `s_k = sign[..., k]` (`d theta_k / d q_k`, robot
+    convention) or 1 where `sign` is None (paper convention, or axes already signed). Without
+    `angular`, only the linear part (3-vectors: J5's columns for `p = r5` and four joints)."""
+    cols = []
+    for k, (z, o) in enumerate(axes):
+        linear, axis = v.cross(z, v.sub(p, o)), z
+        if sign is not None:
+            linear, axis = v.scale(sign[..., k], linear), v.scale(sign[..., k], z)
+        cols.append((*linear, *axis) if angular else linear)
+    return cols
+
+
+class UpperArm(NamedTuple):
+    """What joints 1-4 give (paper frame): the wrist centre, J5's columns (robot convention),
+    frame 4 (columns and origin) and the signed joint axes `sign_k z_{k-1}`, whose combination
+    `ω4 = Σ_k sign_k z_{k-1} q̇_k` is the angular velocity of frame 4."""
+
+    r5: v.Vec
+    cols: tuple
+    frame4: v.Frame
+    o4: v.Vec
+    axes: tuple
+
+
+def upper_arm(robot: Robot, qp) -> UpperArm:
+    """`UpperArm` of the joints `qp = (q1, .., q4)` (four arrays, robot convention)."""
+    chain = paper_chain(robot, dh_angles(robot, qp), 4)
+    frame4, o4 = chain[3]
+    r5 = wrist_center(robot, frame4, o4)
+    axes = joint_axes(chain, 4)
+    signed = [(v.scale(robot.sign[..., k], z), o) for k, (z, o) in enumerate(axes)]
+    cols = tuple(jacobian_columns(signed, r5, angular=False))
+    return UpperArm(r5, cols, frame4, o4, tuple(z for z, _ in signed))
+
+
+# --- the paper's frame and the world's ----------------------------------------------------------
+
+
+def apply_base(robot: Robot, frame: v.Frame, origin: v.Vec) -> tuple[v.Frame, v.Vec]:
+    """`base · (frame, origin)`: a frame of the paper's chain in the world."""
+    base = v.frame_of_matrix(robot.base)
+    return v.frame_mul(base, frame), world_point(robot, origin)
+
+
+def world_point(robot: Robot, p: v.Vec) -> v.Vec:
+    """A point of the paper's frame in the world frame (`base · p`)."""
+    base = v.frame_of_matrix(robot.base)
+    return v.add(v.frame_vec(base, p), v.unstack(robot.base[..., :3, 3]))
+
+
+def apply_tool(robot: Robot, frame: v.Frame, origin: v.Vec) -> tuple[v.Frame, v.Vec]:
+    """`(frame, origin) · tool`: the tool frame on a flange frame."""
+    tool = v.frame_of_matrix(robot.tool)
+    p_tool = v.unstack(robot.tool[..., :3, 3])
+    return v.frame_mul(frame, tool), v.add(v.frame_vec(frame, p_tool), origin)
 
 
 def wrap(x, center=0.0):
     """`x` wrapped into `(center - π, center + π]` (to rounding at the ends: the number of turns is
     read with a multiplication by 1 / 2π, which vectorises, not a division)."""
     return x - 2 * PI * jnp.ceil((x - center - PI) * (0.5 / PI))
+
+
+def wrap_near(x, ref):
+    """`x + 2πn` nearest to `ref`."""
+    return x - 2 * np.pi * jnp.round((x - ref) / (2 * np.pi))
 
 
 def swivel_reference(u: v.Vec, n2: v.Vec, tiny_len) -> tuple[v.Vec, v.Vec, jax.Array]:
@@ -71,7 +209,7 @@ def swivel_reference(u: v.Vec, n2: v.Vec, tiny_len) -> tuple[v.Vec, v.Vec, jax.A
 
 def pose_entries(T: jax.Array) -> tuple[v.Frame, v.Vec, jax.Array]:
     """Rotation columns and position of `T`, with INVALID_INPUT where `T` is not finite (the
-    identity is used instead) or not a rigid transform within `orthonormal_tol`."""
+    identity is used instead) or not a rigid transform within `tolerances(dtype).orthonormal`."""
     # One transpose to struct-of-arrays, stored, so that the loops below read contiguous
     # entries instead of each striding through the whole (..., 4, 4) batch (1.4x overall).
     soa = v.materialize(jnp.moveaxis(T, (-2, -1), (0, 1)))
@@ -95,7 +233,7 @@ def pose_entries(T: jax.Array) -> tuple[v.Frame, v.Vec, jax.Array]:
         entries[3][3] - 1,
     )
     worst = functools.reduce(jnp.maximum, [jnp.abs(e) for e in errors])
-    rigid = (worst <= _checks.orthonormal_tol(T.dtype)) & (v.dot(x, v.cross(y, z)) > 0)
+    rigid = (worst <= _math.tolerances(T.dtype).orthonormal) & (v.dot(x, v.cross(y, z)) > 0)
     p = (entries[0][3], entries[1][3], entries[2][3])
     return (x, y, z), p, ~(finite & rigid)
 
@@ -136,10 +274,9 @@ class Elbow(NamedTuple):
 
 def elbow_circle(robot: Robot, z7: v.Vec, p7: v.Vec, tiny_len) -> Elbow:
     """The elbow circle for the paper's flange axis `z7` and origin `p7` (base and tool removed)."""
-    d1, d3, d5, d7 = robot.d1, robot.d3, robot.d5, robot.d7
+    d3, d5 = robot.d3, robot.d5
     # Wrist centre (eq. 5) and the shoulder-wrist line.
-    r5 = v.sub(p7, v.scale(d7, z7))
-    u = (r5[0], r5[1], r5[2] - d1)
+    u = shoulder_to(robot, wrist_of_flange(robot, z7, p7))
     l2 = v.dot(u, u)
     n2, length = v.normalize_or(u, (0.0, 0.0, 1.0), tiny_len)
 

@@ -34,6 +34,11 @@ def lincomb(ka, a: Vec, kb, b: Vec) -> Vec:
     return (ka * a[0] + kb * b[0], ka * a[1] + kb * b[1], ka * a[2] + kb * b[2])
 
 
+def axpy(a, x: tuple, y: tuple) -> tuple:
+    """`y + a x` for tuples of arrays of any length (an ODE state)."""
+    return tuple(yi + a * xi for xi, yi in zip(x, y, strict=True))
+
+
 def dot(a: tuple, b: tuple) -> jax.Array:
     """Dot product of two tuples of the same length (3-vectors, or 2-vectors)."""
     out = a[0] * b[0]
@@ -98,6 +103,43 @@ def normalize_or(a: tuple, fallback: tuple, tiny) -> tuple[tuple, jax.Array]:
     inv = jax.lax.rsqrt(jnp.where(big, n2, 1))
     norm = jnp.where(big, n2 * inv, 0)
     return where(big, tuple(inv * x for x in a), fallback), norm
+
+
+# --- symmetric 3x3 matrices as their six entries (a00, a01, a02, a11, a12, a22) ------------
+
+
+def gram(cols) -> tuple:
+    """The six entries of `J Jᵀ` for a `3 x n` matrix `J` given by its columns (3-vectors)."""
+    entry = lambda i, j: sum(c[i] * c[j] for c in cols)  # noqa: E731
+    return entry(0, 0), entry(0, 1), entry(0, 2), entry(1, 1), entry(1, 2), entry(2, 2)
+
+
+def cofactors(a: tuple) -> tuple:
+    """Cofactors `(c00, c01, c02, c11, c12, c22)` and determinant of the symmetric 3x3 `a`."""
+    a00, a01, a02, a11, a12, a22 = a
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    return (c00, c01, c02, c11, c12, c22), a00 * c00 + a01 * c01 + a02 * c02
+
+
+def det3(a: tuple) -> jax.Array:
+    """`det a` of the symmetric 3x3 `a` (by its first row's cofactors)."""
+    return cofactors(a)[1]
+
+
+def solve3(a: tuple, b: Vec) -> Vec:
+    """`a⁻¹ b` for the symmetric 3x3 `a`, by the adjugate."""
+    (c00, c01, c02, c11, c12, c22), det = cofactors(a)
+    inv_det = 1 / det
+    return (
+        inv_det * (c00 * b[0] + c01 * b[1] + c02 * b[2]),
+        inv_det * (c01 * b[0] + c11 * b[1] + c12 * b[2]),
+        inv_det * (c02 * b[0] + c12 * b[1] + c22 * b[2]),
+    )
 
 
 # --- rotations as three columns ---------------------------------------------------------------

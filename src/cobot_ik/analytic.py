@@ -33,17 +33,19 @@ from ._chunk import aligned_call, map_in_chunks
 from ._srs import (
     BRANCH_SHIFT,
     BRANCH_SIGN,
+    dh_angles,
     elbow_circle,
+    paper_chain,
     pose_entries,
     remove_base_tool,
     shoulder_sines,
+    shoulder_to,
     swivel_reference,
-    tolerances,
     wrap,
+    wrist_center,
     wrist_dots,
     wrist_sines,
 )
-from .kinematics import _paper_chain, dh_angles
 from .robot import Robot, batch_shape
 from .status import FAILURE, IKSolution, Status
 
@@ -58,7 +60,8 @@ def _solve_branch0(robot: Robot, T: jax.Array, swivel: jax.Array):
     that needs them).
     """
     dtype = T.dtype
-    tiny, singular, reach_tol, _ = tolerances(dtype)
+    tol = _math.tolerances(dtype)
+    tiny, singular, reach_tol = tol.tiny, tol.singular, tol.reach
     tiny_len = tiny * (robot.d3 + robot.d5)
 
     # Stage 1: the pose of the paper's flange, checked.
@@ -107,7 +110,7 @@ def _to_robot(robot: Robot, theta0, flags, sign, shift) -> IKSolution:
     """Branch 0's DH angles `theta0 (..., 7)` carried to the branches given by the rows `sign`,
     `shift` (broadcast against `theta0`), mapped to the robot's q (wrapped about the middle of
     the limits), with the limit test."""
-    _, _, _, limit_tol = tolerances(theta0.dtype)
+    limit_tol = _math.tolerances(theta0.dtype).limit
     mid = 0.5 * (robot.q_min + robot.q_max)
     q = wrap(robot.sign * (sign * theta0 + shift - robot.offset), mid)
     inside = jnp.all((q >= robot.q_min - limit_tol) & (q <= robot.q_max + limit_tol), axis=-1)
@@ -215,11 +218,10 @@ def ik_all(robot: Robot, T, swivel) -> IKSolution:
 @jax.jit
 def _swivel_of(robot: Robot, q: jax.Array) -> jax.Array:
     robot = robot.astype(q.dtype)
-    tiny_len = tolerances(q.dtype)[0] * (robot.d3 + robot.d5)
-    chain = _paper_chain(robot, dh_angles(robot, q), 4)
+    tiny_len = _math.tolerances(q.dtype).tiny * (robot.d3 + robot.d5)
+    chain = paper_chain(robot, dh_angles(robot, q), 4)
     z2 = chain[1][0][2]  # (r3 - r2) / d3
-    (_, _, z4), o4 = chain[3]
-    u = v.sub(v.add(o4, v.scale(robot.d5, z4)), (0.0, 0.0, robot.d1))  # r5 - r2
+    u = shoulder_to(robot, wrist_center(robot, *chain[3]))  # r5 - r2
     n2, _ = v.normalize_or(u, (0.0, 0.0, 1.0), tiny_len)
     n1, m, _ = swivel_reference(u, n2, tiny_len)
     return v.safe_atan2(v.dot(z2, m), v.dot(z2, n1))

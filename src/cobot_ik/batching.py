@@ -101,7 +101,7 @@ def _check_outputs(leaves, size: int) -> None:
             )
 
 
-def _progress_bar(progress, total: int):
+def progress_bar(progress, total: int):
     if progress is False or progress is None:
         return None
     from tqdm import tqdm
@@ -182,7 +182,7 @@ def solve_in_chunks(
 
     size = min(chunk, n)
     gathered = None
-    bar = _progress_bar(progress, n)
+    bar = progress_bar(progress, n)
 
     def piece(start: int) -> list[np.ndarray]:
         parts = [np.asarray(a[start : start + size]) for a in args]

@@ -28,6 +28,7 @@ import sys
 
 import jax
 
+from .integrators import INTEGRATORS
 from .tracking import DEFAULT_GAIN
 
 ROBOT_NAMES = ("paper", "iiwa7", "iiwa14")
@@ -240,12 +241,12 @@ def _track_in_segments(robot, path, q0, steps: int, segment: int, progress, **op
     than the one before (the same choice but exactly at the wrist singularity)."""
     import numpy as np
 
-    from .batching import _progress_bar
+    from .batching import progress_bar
     from .tracking import TrackResult, track
 
     dt = options["dt"]
     parts = []
-    bar = _progress_bar(progress, steps)
+    bar = progress_bar(progress, steps)
     try:
         for start in range(0, steps, segment):
             count = min(segment, steps - start)
@@ -460,7 +461,12 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="K",
         help=f"K of eq. 18, 1/s ({DEFAULT_GAIN:g})",
     )
-    p.add_argument("--integrator", choices=("euler", "rk4"), default="euler")
+    p.add_argument(
+        "--integrator",
+        choices=tuple(INTEGRATORS),
+        default="euler",
+        help="; ".join(f"{name}: {i.summary}" for name, i in INTEGRATORS.items()),
+    )
     p.add_argument(
         "--null-space",
         choices=NULL_SPACE,

@@ -48,7 +48,6 @@ from ._srs import (
     pose_entries,
     remove_base_tool,
     shoulder_sines,
-    tolerances,
     wrap,
     wrist_sines,
 )
@@ -116,7 +115,8 @@ class Coefficients(NamedTuple):
 
 def coefficients(robot: Robot, T: jax.Array) -> Coefficients:
     """The closed form of poses `T (..., 4, 4)` (robot in T's dtype); inside `jit`."""
-    tiny, singular, reach_tol, _ = tolerances(T.dtype)
+    tol = _math.tolerances(T.dtype)
+    tiny, singular, reach_tol = tol.tiny, tol.singular, tol.reach
     rot, p, invalid = pose_entries(T)
     rot, p7 = remove_base_tool(robot, rot, p)
     x = elbow_circle(robot, rot[2], p7, tiny * (robot.d3 + robot.d5))
@@ -142,7 +142,7 @@ def _affine(row, c, s):
 def dh_angles_at(k: Coefficients, c, s) -> tuple:
     """Branch 0's DH angles `(t1, ..., t7)` at the swivel angle of cosine `c` and sine `s`
     (arrays broadcast with the coefficients), by the formulas of `ik`."""
-    tiny = tolerances(k.t4.dtype)[0]
+    tiny = _math.tolerances(k.t4.dtype).tiny
     r = [_affine(row, c, s) for row in k.rows[:13]]
     (c1, s1), (c2, s2), (c3, s3), _ = shoulder_sines(r[0:3], r[3:6], tiny)
     (c5, s5), (c6, s6), (c7, s7) = wrist_sines(r[6:13], tiny)
@@ -199,7 +199,7 @@ def select_branch(variants: tuple, branch: jax.Array) -> list:
 
 def inside_limits(robot: Robot, variants: tuple) -> tuple:
     """`inside[j][v]`: variant v of joint j lies within its limits (with `ik`'s tolerance)."""
-    tol = tolerances(variants[0][0].dtype)[3]
+    tol = _math.tolerances(variants[0][0].dtype).limit
     lo, hi = robot.q_min - tol, robot.q_max + tol
     return tuple(
         tuple((q >= lo[..., j]) & (q <= hi[..., j]) for q in pair)
@@ -241,7 +241,7 @@ def dh_rates_at(k: Coefficients, c, s) -> tuple[list, list]:
     `t = acos C` (cosine type, `sin t = S >= 0`) has `t' = -C' / S`, `t'' = -(C'' + C t'²) / S`.
     Both are 0 where `R` (or `S`) is below `tiny`, on the singular sets, where `ik` switches to
     its continuation. Away from them these are the derivatives of `dh_angles_at`."""
-    tiny = tolerances(k.t4.dtype)[0]
+    tiny = _math.tolerances(k.t4.dtype).tiny
     rows = _tangent_rows(k)
     zero = 0.0 * c * k.t4
     first, second, sines = [zero] * 7, [zero] * 7, {}
@@ -323,7 +323,7 @@ def limit_roots(robot: Robot, k: Coefficients) -> tuple[jax.Array, jax.Array]:
     opposite. A cosine-type root has `cos t = cos L'`: variant 0 (t in [0, π]) meets it where
     L' >= 0, variant 1 (-t) where L' < 0 (L' wrapped to (-π, π]).
     """
-    tiny = tolerances(k.t4.dtype)[0]
+    tiny = _math.tolerances(k.t4.dtype).tiny
     rows = _tangent_rows(k)
     zero = tuple(0.0 * x for x in rows[0][1])
     stack = lambda xs: jnp.stack(jnp.broadcast_arrays(*xs))  # noqa: E731 (12, ...)

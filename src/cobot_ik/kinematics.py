@@ -11,7 +11,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from . import _checks, _math
+from . import _checks
+from . import _srs as srs
 from . import _vec as v
 from .robot import Robot
 
@@ -25,64 +26,22 @@ __all__ = [
     "wrist_jacobian",
 ]
 
-# sin(alpha_i) of Table 1 for the joints with alpha = ±π/2 (joint 7 has alpha = 0).
-_SIN_ALPHA = (1.0, 1.0, -1.0, 1.0, -1.0, 1.0)
-_IDENTITY: v.Frame = ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))  # type: ignore[assignment]
-
 
 def dh_angles(robot: Robot, q: jax.Array) -> jax.Array:
     """The paper's DH angles `theta_dh = sign * q + offset`, shape `(..., n)` for `q (..., n)`.
 
     `n` may be 7, or 4 (the first four joints, as for `wrist_center`).
     """
-    n = q.shape[-1]
-    return robot.sign[..., :n] * q + robot.offset[..., :n]
-
-
-def _paper_chain(robot: Robot, theta, n: int) -> list[tuple[v.Frame, v.Vec]]:
-    """Frames `T_1^0 .. T_n^0` of the paper's chain (no base, no tool) as (columns, origin).
-
-    `theta`: DH angles, an array `(..., >= n)` or a sequence of `n` arrays.
-    """
-    angles = theta if isinstance(theta, list | tuple) else [theta[..., i] for i in range(n)]
-    return _chain_from(robot, _IDENTITY, (0.0, 0.0, 0.0), angles[:n], 0)
-
-
-def _chain_from(robot: Robot, frame: v.Frame, origin: v.Vec, angles, first: int) -> list:
-    """Frames `T_{first+1}^0 ..` of the paper's chain from `T_first^0 = (frame, origin)` and the
-    DH angles of joints `first + 1 ..` (a sequence of arrays)."""
-    d = {0: robot.d1, 2: robot.d3, 4: robot.d5, 6: robot.d7}  # the nonzero d_i of Table 1
-    out = []
-    # Stored once: every later entry of the chain uses every earlier sine and cosine, and XLA's
-    # CPU loops would recompute them for each (see `v.materialize`).
-    sines = v.materialize([_math.sincos(a) for a in angles])
-    for i, (s, c) in enumerate(sines, start=first):
-        if i in d:  # eq. 1: the translation d_i runs along the previous z axis
-            origin = v.add(origin, v.scale(d[i], frame[2]))
-        frame = v.dh_step(frame, c, s, _SIN_ALPHA[i]) if i < 6 else v.rz_step(frame, c, s)
-        out.append((frame, origin))
-    return out
-
-
-def _apply_base(robot: Robot, frame: v.Frame, origin: v.Vec) -> tuple[v.Frame, v.Vec]:
-    base = v.frame_of_matrix(robot.base)
-    p_base = v.unstack(robot.base[..., :3, 3])
-    return v.frame_mul(base, frame), v.add(v.frame_vec(base, origin), p_base)
-
-
-def _apply_tool(robot: Robot, frame: v.Frame, origin: v.Vec) -> tuple[v.Frame, v.Vec]:
-    tool = v.frame_of_matrix(robot.tool)
-    p_tool = v.unstack(robot.tool[..., :3, 3])
-    return v.frame_mul(frame, tool), v.add(v.frame_vec(frame, p_tool), origin)
+    return srs.dh_angles(robot, q)
 
 
 @jax.jit
 def _fk(robot: Robot, q: jax.Array) -> jax.Array:
     # Not split by _chunk.map_in_chunks: one fusion already, and chunking it was 3x slower.
     robot = robot.astype(q.dtype)
-    frame, origin = _paper_chain(robot, dh_angles(robot, q), 7)[-1]
-    frame, origin = _apply_tool(robot, frame, origin)
-    return v.pose_matrix(*_apply_base(robot, frame, origin))
+    frame, origin = srs.paper_chain(robot, srs.dh_angles(robot, q), 7)[-1]
+    frame, origin = srs.apply_tool(robot, frame, origin)
+    return v.pose_matrix(*srs.apply_base(robot, frame, origin))
 
 
 def fk(robot: Robot, q) -> jax.Array:
@@ -101,8 +60,8 @@ def fk(robot: Robot, q) -> jax.Array:
 @jax.jit
 def _link_frames(robot: Robot, q: jax.Array) -> jax.Array:
     robot = robot.astype(q.dtype)
-    chain = _paper_chain(robot, dh_angles(robot, q), 7)
-    frames = [v.pose_matrix(*_apply_base(robot, f, o)) for f, o in chain]
+    chain = srs.paper_chain(robot, srs.dh_angles(robot, q), 7)
+    frames = [v.pose_matrix(*srs.apply_base(robot, f, o)) for f, o in chain]
     return jnp.stack(frames, axis=-3)
 
 
@@ -124,17 +83,13 @@ def link_frames(robot: Robot, q) -> jax.Array:
 @jax.jit
 def _jacobian(robot: Robot, q: jax.Array) -> jax.Array:
     robot = robot.astype(q.dtype)
-    chain = _paper_chain(robot, dh_angles(robot, q), 7)
-    _, p = _apply_tool(robot, *chain[-1])  # the tool origin, paper frame
+    chain = srs.paper_chain(robot, srs.dh_angles(robot, q), 7)
+    _, p = srs.apply_tool(robot, *chain[-1])  # the tool origin, paper frame
     base = v.frame_of_matrix(robot.base)
-    # Joint k turns about z_{k-1} through O_{k-1} (O_0 = 0, z_0 = e_z of the paper's frame 0).
-    axes = [((0.0, 0.0, 1.0), (0.0, 0.0, 0.0))] + [(f[2], o) for f, o in chain[:6]]
-    cols = []
-    for k, (z, o) in enumerate(axes):
-        s = robot.sign[..., k]  # d theta_k / d q_k
-        linear = v.frame_vec(base, v.scale(s, v.cross(z, v.sub(p, o))))
-        angular = v.frame_vec(base, v.scale(s, z))
-        cols.append((*linear, *angular))
+    cols = [  # the paper frame's columns, rotated into the world's
+        (*v.frame_vec(base, c[:3]), *v.frame_vec(base, c[3:]))
+        for c in srs.jacobian_columns(srs.joint_axes(chain, 7), p, robot.sign)
+    ]
     flat = jnp.broadcast_arrays(*[col[r] for r in range(6) for col in cols])
     return jnp.stack(flat, axis=-1).reshape((*flat[0].shape, 6, 7))
 
@@ -158,18 +113,11 @@ def jacobian(robot: Robot, q) -> jax.Array:
     return _jacobian(robot, _checks.joints(q))
 
 
-def _wrist_center_paper(robot: Robot, theta: jax.Array) -> v.Vec:
-    """O5 in the paper's base frame from `theta_dh[..., :4]` (eq. 4)."""
-    frame, origin = _paper_chain(robot, theta, 4)[-1]
-    return v.add(origin, v.scale(robot.d5, frame[2]))
-
-
 @jax.jit
 def _wrist_center(robot: Robot, qp: jax.Array) -> jax.Array:
     robot = robot.astype(qp.dtype)
-    r5 = _wrist_center_paper(robot, dh_angles(robot, qp))
-    base = v.frame_of_matrix(robot.base)
-    return v.stack(v.add(v.frame_vec(base, r5), v.unstack(robot.base[..., :3, 3])))
+    r5 = srs.wrist_center(robot, *srs.paper_chain(robot, srs.dh_angles(robot, qp), 4)[-1])
+    return v.stack(srs.world_point(robot, r5))
 
 
 def wrist_center(robot: Robot, qp) -> jax.Array:

@@ -34,9 +34,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _checks, _math
+from . import _srs as srs
 from . import _vec as v
-from .kinematics import _apply_tool, _paper_chain, _wrist_center_paper, dh_angles
-from .robot import Robot, _is_numeric
+from .robot import Robot
 
 __all__ = [
     "ElbowHeight",
@@ -77,7 +77,7 @@ def _given(*xs) -> bool:
     Only those are checked on construction: JAX arrays may be tracers, tangents or cotangents
     that JAX transformations put into a rebuilt objective.
     """
-    return all(_is_numeric(x) and not isinstance(x, jax.Array) for x in xs)
+    return all(_checks.is_numeric(x) and not isinstance(x, jax.Array) for x in xs)
 
 
 def _param(x, dtype) -> jax.Array:
@@ -131,33 +131,16 @@ def of_joints(objective, robot: Robot, joints: list) -> jax.Array:
     return objective(robot, jnp.stack(jnp.broadcast_arrays(*joints), axis=-1))
 
 
-def _world_point(robot: Robot, p: v.Vec) -> v.Vec:
-    """A point of the paper's chain in the world frame (`base · p`)."""
-    base = v.frame_of_matrix(robot.base)
-    return v.add(v.frame_vec(base, p), v.unstack(robot.base[..., :3, 3]))
-
-
 def _origins(robot: Robot, q: jax.Array, n: int) -> list[v.Vec]:
     """World-frame origins O1 .. On of the paper's DH frames (O1 = O2 the shoulder)."""
-    chain = _paper_chain(robot, dh_angles(robot, q), n)
-    return [_world_point(robot, origin) for _, origin in chain]
+    chain = srs.paper_chain(robot, srs.dh_angles(robot, q), n)
+    return [srs.world_point(robot, origin) for _, origin in chain]
 
 
 def _log_barrier(s2, eps) -> jax.Array:
     """`log((1 + eps²) / (s² + eps²))`: 0 at `s² = 1`, `log((1 + eps²) / eps²)` at `s = 0`."""
     e2 = eps * eps
     return jnp.log((1 + e2) / (s2 + e2))
-
-
-def _gram_det3(cols) -> jax.Array:
-    """`det(J Jᵀ)` for a `3 x n` matrix `J` given by its columns (3-vectors)."""
-    g = lambda i, j: sum(c[i] * c[j] for c in cols)  # noqa: E731
-    a00, a01, a02, a11, a12, a22 = g(0, 0), g(0, 1), g(0, 2), g(1, 1), g(1, 2), g(2, 2)
-    return (
-        a00 * (a11 * a22 - a12 * a12)
-        + a01 * (a02 * a12 - a01 * a22)
-        + a02 * (a01 * a12 - a02 * a11)
-    )
 
 
 # --- joint limits -----------------------------------------------------------------------------
@@ -206,8 +189,8 @@ def _barrier_phi(h, delta) -> jax.Array:
 
 def _limit_barrier_terms(barrier: LimitBarrier, robot: Robot, joints: list) -> list:
     dtype = joints[0].dtype
-    margin = jnp.maximum(_param(barrier.margin, dtype), jnp.finfo(dtype).tiny)
-    delta = jnp.maximum(_param(barrier.delta, dtype), jnp.finfo(dtype).eps)
+    margin = jnp.maximum(_param(barrier.margin, dtype), _math.tolerances(dtype).smallest)
+    delta = jnp.maximum(_param(barrier.delta, dtype), _math.tolerances(dtype).eps)
     depth = lambda j, q: jnp.maximum(jnp.abs(_normalised(robot, q, j)) - (1 - margin), 0) / margin  # noqa: E731
     return [_barrier_phi(depth(j, q), delta) for j, q in enumerate(joints)]
 
@@ -343,14 +326,13 @@ class Nearest:
 
 @jax.jit
 def _wrist_manipulability_cost(robot: Robot, q: jax.Array) -> jax.Array:
-    chain = _paper_chain(robot, dh_angles(robot, q[..., :4]), 4)
-    frame4, o4 = chain[3]
-    r5 = v.add(o4, v.scale(robot.d5, frame4[2]))  # eq. 4
-    axes = [((0.0, 0.0, 1.0), (0.0, 0.0, 0.0))] + [(f[2], o) for f, o in chain[:3]]
-    # Column k of J5 (paper frame): sign_k z_{k-1} × (r5 - O_{k-1}); the sign and the base
-    # rotation (J5_world = R_base J5) leave det(J5 J5ᵀ) unchanged.
-    cols = [v.cross(z, v.sub(r5, o)) for z, o in axes]
-    return -v.safe_sqrt(_gram_det3(cols))
+    chain = srs.paper_chain(robot, srs.dh_angles(robot, q[..., :4]), 4)
+    # J5's columns in the paper frame without the joint signs: the signs and the base rotation
+    # (J5_world = R_base J5) leave det(J5 J5ᵀ) unchanged.
+    cols = srs.jacobian_columns(
+        srs.joint_axes(chain, 4), srs.wrist_center(robot, *chain[3]), angular=False
+    )
+    return -v.safe_sqrt(v.det3(v.gram(cols)))
 
 
 def wrist_manipulability_cost(robot: Robot, q) -> jax.Array:
@@ -374,13 +356,12 @@ def wrist_manipulability_cost(robot: Robot, q) -> jax.Array:
 
 @jax.jit
 def _manipulability_cost(robot: Robot, q: jax.Array) -> jax.Array:
-    chain = _paper_chain(robot, dh_angles(robot, q), 7)
-    _, p = _apply_tool(robot, *chain[-1])  # the tool origin, paper frame
+    chain = srs.paper_chain(robot, srs.dh_angles(robot, q), 7)
+    _, p = srs.apply_tool(robot, *chain[-1])  # the tool origin, paper frame
     # The columns of `kinematics.jacobian` in the paper's frame and without the joint signs:
     # J J^T changes by a rotation (det unchanged). The 21 entries of J J^T are formed as
     # scalars (measured: 30 % faster, in compiling and running, than stacking J first).
-    axes = [((0.0, 0.0, 1.0), (0.0, 0.0, 0.0))] + [(f[2], o) for f, o in chain[:6]]
-    cols = [(*v.cross(z, v.sub(p, o)), *z) for z, o in axes]
+    cols = srs.jacobian_columns(srs.joint_axes(chain, 7), p)
     g = {}
     for i in range(6):
         for k in range(i + 1):
@@ -417,13 +398,14 @@ def manipulability_cost(robot: Robot, q) -> jax.Array:
 
 def _shoulder_s2(robot: Robot, q: jax.Array) -> jax.Array:
     """`(ρ / (d3 + d5))²`, ρ the distance of O5 from the z0 axis of the paper's chain."""
-    r5 = _wrist_center_paper(robot, dh_angles(robot, q[..., :4]))
+    chain = srs.paper_chain(robot, srs.dh_angles(robot, q[..., :4]), 4)
+    r5 = srs.wrist_center(robot, *chain[3])
     reach = robot.d3 + robot.d5
     return (r5[0] * r5[0] + r5[1] * r5[1]) / (reach * reach)
 
 
 def _dh_sin(robot: Robot, q: jax.Array, i: int) -> jax.Array:
-    return _math.sincos(dh_angles(robot, q)[..., i])[0]
+    return _math.sincos(srs.dh_angles(robot, q)[..., i])[0]
 
 
 @jax.jit
@@ -438,7 +420,7 @@ def _dh_singularity_cost(robot: Robot, q: jax.Array, eps, i: int) -> jax.Array:
 
 
 def _check_eps(eps) -> None:
-    if _is_numeric(eps) and not np.all(np.asarray(eps) > 0):
+    if _checks.is_numeric(eps) and not np.all(np.asarray(eps) > 0):
         raise ValueError(f"eps must be positive, got {eps}.")
 
 
@@ -533,11 +515,11 @@ def _elbow_preference(pref: ElbowPreference, robot: Robot, q: jax.Array) -> jax.
     o2, _, o3, _, o5 = _origins(robot, q, 5)
     u, w = v.sub(o3, o2), v.sub(o5, o2)
     w2, uw = v.dot(w, w), v.dot(u, w)
-    ok = w2 > jnp.finfo(q.dtype).tiny
+    ok = w2 > _math.tolerances(q.dtype).smallest
     k = jnp.where(ok, uw / jnp.where(ok, w2, 1), 0)
     e = v.sub(u, v.scale(k, w))  # the component of O3 - O2 orthogonal to O5 - O2
     direction = v.unstack(_param(pref.direction, q.dtype))
-    d_hat, _ = v.normalize_or(direction, (0.0, 0.0, 0.0), jnp.finfo(q.dtype).tiny)
+    d_hat, _ = v.normalize_or(direction, (0.0, 0.0, 0.0), _math.tolerances(q.dtype).smallest)
     cos = v.dot(e, d_hat) * jax.lax.rsqrt(v.dot(e, e) + _ELBOW_DELTA**2)
     return 1 - cos
 
@@ -615,7 +597,7 @@ def _segment_distance(a: v.Vec, b: v.Vec, c: v.Vec) -> jax.Array:
     """Distance from the points `c` to the segments `a b` (broadcast), finite gradient at 0."""
     ab, ac = v.sub(b, a), v.sub(c, a)
     ab2 = v.dot(ab, ab)
-    ok = ab2 > jnp.finfo(ab2.dtype).tiny
+    ok = ab2 > _math.tolerances(ab2.dtype).smallest
     t = jnp.clip(jnp.where(ok, v.dot(ac, ab) / jnp.where(ok, ab2, 1), 0), 0, 1)
     d = v.sub(ac, v.scale(t, ab))
     return v.safe_sqrt(v.dot(d, d))
@@ -684,7 +666,7 @@ def clearance(robot: Robot, q, centers, radii, link_radius=0.05) -> jax.Array:
 def _sphere_obstacles(obs: SphereObstacles, robot: Robot, q: jax.Array) -> jax.Array:
     dtype = q.dtype
     c = _clearance(robot, q, obs.centers, obs.radii, obs.link_radius)
-    safety = jnp.maximum(_param(obs.safety, dtype), jnp.finfo(dtype).tiny)
+    safety = jnp.maximum(_param(obs.safety, dtype), _math.tolerances(dtype).smallest)
     x = jnp.maximum(safety - c, 0) / safety
     return jnp.sum(x * x, axis=-1)
 
@@ -819,7 +801,7 @@ def weighted_sum(*pairs: tuple[float, Callable]) -> WeightedSum:
                 f"weighted_sum argument {i} must be a (weight, objective) pair, got {pair!r}."
             )
         weight, term = pair
-        if _is_numeric(weight) and np.ndim(weight) != 0:
+        if _checks.is_numeric(weight) and np.ndim(weight) != 0:
             raise ValueError(f"weighted_sum weight {i} must be a scalar, got {weight!r}.")
         weights.append(weight)
         terms.append(term)

@@ -30,12 +30,12 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from ._plot3d import (
-    _AXIS_COLORS,
+    AXIS_COLORS,
     MAX_FRAMES,
-    _frames,
-    _joint_array,
     animate,
     configurations,
+    frames_of,
+    joint_array,
     robot_skeleton,
 )
 from .feasible import SwivelIntervals
@@ -538,11 +538,11 @@ def wrist_path(
     t = np.asarray(t, float)
     if t.ndim != 1 or t.size < 2:
         raise ValueError(f"t must have shape (n,) with n >= 2 (times, s), got {t.shape}.")
-    q = _joint_array(q, "q", f"({t.size}, 7)")
+    q = joint_array(q, "q", f"({t.size}, 7)")
     if q.shape != (t.size, 7):
         raise ValueError(f"q must have shape ({t.size}, 7) to match t, got {q.shape}.")
     base = np.asarray(robot.base, float)
-    r5 = (_frames(robot, q)[:, 4, :3, 3] - base[:3, 3]) @ base[:3, :3]  # in frame 0
+    r5 = (frames_of(robot, q)[:, 4, :3, 3] - base[:3, 3]) @ base[:3, :3]  # in frame 0
     rho = np.hypot(r5[:, 0], r5[:, 1])
     k, s, dist = _closest_to_axis(t, r5[:, :2])
     t_c = t[k] + s * (t[k + 1] - t[k])
@@ -556,7 +556,7 @@ def wrist_path(
             raise ValueError(f"ax must be a sequence of 2 Axes, got {len(ax)}.")
         left, right = ax
         fig = left.figure
-    for j, (name, color) in enumerate(zip("xyz", _AXIS_COLORS, strict=True)):
+    for j, (name, color) in enumerate(zip("xyz", AXIS_COLORS, strict=True)):
         left.plot(t, r5[:, j], color=color, linewidth=1.6, label=f"{name}5", gid=f"{name}5")
     left.plot(
         t,

@@ -27,11 +27,11 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from . import _spline as spline
 from .analytic import ik_one_branch
 from .objectives import LimitBarrier, limit_cost
 from .robot import Robot
 from .swivel import join_objective, split_objective
-from .trajectory import _spline_eval, _spline_second_derivatives
 
 __all__ = ["SwivelProfile", "optimize_profile"]
 
@@ -74,9 +74,9 @@ _SPEED_WEIGHT = 100.0  # s²/rad², on the squared excess of a joint speed over 
 
 def _spline_at(knot_times, values, t):
     """The natural cubic spline through `values (K,)` at `knot_times`, at `t` (any shape)."""
-    second = _spline_second_derivatives(knot_times, values[:, None])[:, 0]
+    second = spline.second_derivatives(knot_times, values[:, None])[:, 0]
     flat = jnp.ravel(t)
-    out = jax.vmap(lambda t: _spline_eval(knot_times, values, second, t))(flat)
+    out = jax.vmap(lambda t: spline.evaluate(knot_times, values, second, t))(flat)
     return out.reshape(jnp.shape(t))
 
 
@@ -128,10 +128,10 @@ def _profile(robot, path, branch, dynamic, key, knots, samples, steps, weights, 
     barrier = LimitBarrier(margin)
 
     def trajectory(values):
-        second = _spline_second_derivatives(knot_times, values[:, None])[:, 0]
+        second = spline.second_derivatives(knot_times, values[:, None])[:, 0]
 
         def at(t):
-            theta = _spline_eval(knot_times, values, second, t)
+            theta = spline.evaluate(knot_times, values, second, t)
             sol = ik_one_branch(robot, path.pose(t), theta, branch)
             return sol.q, (theta, sol.ok)
 

@@ -77,7 +77,7 @@ class Robot:
     def __post_init__(self) -> None:
         values = {f: getattr(self, f) for f in _ARRAY_FIELDS}
         # jax rebuilds pytrees with tracers or placeholders in the leaves: leave those alone.
-        if not all(_is_numeric(v) for v in values.values()):
+        if not all(_checks.is_numeric(v) for v in values.values()):
             return
         for field, value in values.items():
             if not isinstance(value, jax.Array):
@@ -104,20 +104,6 @@ def batch_shape(robot: Robot) -> tuple[int, ...]:
     return np.broadcast_shapes(
         *(s[: len(s) - len(_SHAPES[f])] for f, s in zip(_ARRAY_FIELDS, shapes, strict=True))
     )
-
-
-def _is_numeric(value) -> bool:
-    if isinstance(value, jax.core.Tracer):
-        return False
-    if isinstance(value, jax.Array | np.ndarray | float | int | np.floating | np.integer):
-        return True
-    if isinstance(value, list | tuple):
-        try:
-            np.asarray(value, dtype=np.float64)
-        except (TypeError, ValueError):
-            return False
-        return True
-    return False
 
 
 def _check_field(field: str, value: np.ndarray) -> None:

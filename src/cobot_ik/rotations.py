@@ -25,7 +25,7 @@ def euler_zyz(phi) -> jax.Array:
     return jnp.stack([jnp.stack(column, axis=-1) for column in columns], axis=-1)
 
 
-def _euler_zyz_frame_rate(phi: tuple, phi_dot: tuple) -> tuple[v.Frame, v.Frame]:
+def euler_zyz_frame_rate(phi: tuple, phi_dot: tuple) -> tuple[v.Frame, v.Frame]:
     """`_euler_zyz_frame(phi)` and its time derivative for angle rates `phi_dot` (rad/s):
     `Ṙ = [ω]x R` with `ω = φ̇1 z0 + φ̇2 Rz(φ1) y0 + φ̇3 z` (z the third column of R)."""
     (s1, c1), (s2, c2), (s3, c3) = v.materialize([_math.sincos(a) for a in phi])
@@ -57,10 +57,10 @@ def rotation_error(R_a, R_b) -> jax.Array:
     Computed as `atan2(|vee(E - Eᵀ)| / 2, (tr E - 1) / 2)` with `E = R_aᵀ R_b`, accurate for small
     and large angles alike, with finite gradients (zero at identical rotations).
     """
-    return _frame_angle(v.frame_of_matrix(jnp.asarray(R_a)), v.frame_of_matrix(jnp.asarray(R_b)))
+    return frame_angle(v.frame_of_matrix(jnp.asarray(R_a)), v.frame_of_matrix(jnp.asarray(R_b)))
 
 
-def _frame_angle(a: v.Frame, b: v.Frame) -> jax.Array:
+def frame_angle(a: v.Frame, b: v.Frame) -> jax.Array:
     """`rotation_error` of two rotations given by their columns (struct of arrays)."""
     e = v.frame_t_mul(a, b)  # columns of E = R_aᵀ R_b
     sin_vec = (e[1][2] - e[2][1], e[2][0] - e[0][2], e[0][1] - e[1][0])

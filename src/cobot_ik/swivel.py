@@ -35,6 +35,7 @@ import numpy as np
 
 from . import _checks, _implicit, _search
 from ._chunk import aligned_call, map_in_chunks
+from ._math import tolerances
 from ._srs import PI, wrap
 from .analytic import ik_one_branch
 from .closed_form import coefficients
@@ -229,16 +230,13 @@ def _answer(robot, T, found: _search.Found):
     # little) and count the pose as inside the limits.
     past = jnp.maximum(sol.q - robot.q_max, 0) + jnp.maximum(robot.q_min - sol.q, 0)
     limit_only = sol.status == int(Status.OUTSIDE_LIMITS)
-    close = found.feasible & limit_only & (jnp.max(past, axis=-1) <= _END_SLACK[sol.q.dtype])
+    close = (
+        found.feasible & limit_only & (jnp.max(past, axis=-1) <= tolerances(sol.q.dtype).end_slack)
+    )
     ok = sol.ok | close
     q = jnp.where(ok[..., None], jnp.clip(sol.q, robot.q_min, robot.q_max), sol.q)
     status = jnp.where(close, 0, sol.status).astype(sol.status.dtype)
     return theta, sol._replace(q=q, ok=ok, status=status)
-
-
-_END_SLACK = {
-    jnp.dtype(t): 0.01 * float(np.sqrt(np.finfo(t).eps)) for t in (np.float32, np.float64)
-}
 
 
 # --- solve and optimize_swivel ------------------------------------------------------------------

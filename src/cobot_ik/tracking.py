@@ -6,8 +6,9 @@ For q_p = (q1..q4) the wrist centre follows the path by the damped-least-squares
 
 with the damping k of eq. 19 (a function of the manipulability w = sqrt(det(J5 J5ᵀ))), and
 q5..q7 are solved analytically at every step from R_4(q_p)ᵀ R_d. The feedback sign is the one
-that converges (`e = r5_d - r5` with `+K e`; the paper prints the opposite, see DESIGN.md). The
-desired wrist velocity ṙ5_d comes from the path by forward-mode autodiff in time.
+that converges (`e = r5_d - r5` with `+K e`; the paper prints the opposite, see
+docs/conventions.md). The desired wrist velocity ṙ5_d comes from the path by forward-mode
+autodiff in time.
 
 One `lax.scan` runs over the time steps; leading batch axes of the path fields and of `q0` are
 tracked together, written as elementwise expressions on the batch (struct of arrays). q and qd
@@ -27,14 +28,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _checks, _math, _parallel
+from . import _checks, _parallel
 from . import _vec as v
 from ._chunk import aligned_length, flatten_pad, unflatten
-from ._srs import remove_base_tool, wrist_dots, wrist_sines
+from ._dls import METHODS, Gains, JointLimitAvoidance, ManipulabilityIncrease
 from .analytic import ik
-from .kinematics import _chain_from, _paper_chain
+from .integrators import INTEGRATORS
 from .robot import Robot, batch_shape
-from .rotations import _frame_angle
 from .trajectory import _Path
 
 __all__ = [
@@ -43,6 +43,7 @@ __all__ = [
     "DEFAULT_W0",
     "JointLimitAvoidance",
     "ManipulabilityIncrease",
+    "TrackOptions",
     "TrackResult",
     "track",
 ]
@@ -54,10 +55,26 @@ DEFAULT_EPS0 = 1e-3
 DEFAULT_W0 = 5e-3
 """w0 of eq. 19: damping starts below this manipulability (m³)."""
 
-_INTEGRATORS = ("euler", "rk4")
-# The wrist error obeys ė = -K e under eq. 18; a step of K dt beyond the integrator's stability
-# interval on the negative real axis makes it grow instead (Euler: 2, classical RK4: 2.785).
-_STABLE_GAIN_STEP = {"euler": 2.0, "rk4": 2.785}
+
+@dataclasses.dataclass(frozen=True)
+class TrackOptions:
+    """The options of a `track` call that shape its program (frozen and hashable: a static
+    argument of the compiled scan; a change compiles anew). The law's numbers (gain, ε0, w0)
+    are not among them: they are arrays, and changing them does not recompile.
+
+    Attributes:
+        dt: the time step, s, > 0.
+        steps: the number of steps (t = 0, dt, ..., (steps - 1) dt), >= 1.
+        null_space: None, or a hashable `z0(robot, q) -> (..., 4)` (rad/s) of eq. 18.
+        integrator: a name of `integrators.INTEGRATORS`.
+        method: a name of `_dls.METHODS`: "decoupled" (the paper's) or "full" (the baseline).
+    """
+
+    dt: float
+    steps: int
+    null_space: Callable | None = None
+    integrator: str = "euler"
+    method: str = "decoupled"
 
 
 class TrackResult(NamedTuple):
@@ -83,211 +100,6 @@ class TrackResult(NamedTuple):
     rotation_error: jax.Array
     manipulability: jax.Array
     damping: jax.Array
-
-
-def _desired(robot: Robot, path, t):
-    """The path's flange pose at t in the paper's frame and its time derivative:
-    `((rot7, p7), (rot7_dot, p7_dot))`, rotation columns and positions, struct of arrays."""
-    t = jnp.asarray(t)
-    if hasattr(path, "frame_rate"):  # the library's paths: closed forms, nothing stacked
-        pose, rate = v.materialize(path.frame_rate(t))
-    else:  # any pytree with pose(t)
-
-        def frame(t):
-            T = path.pose(t)
-            return v.frame_of_matrix(T), v.unstack(T[..., :3, 3])
-
-        pose, rate = jax.jvp(frame, (t,), (jnp.ones_like(t),))
-    # base⁻¹ · T · tool⁻¹ is linear in T: its derivative is the same map of Ṫ.
-    return jax.jvp(lambda pose: remove_base_tool(robot, *pose), (pose,), (rate,))
-
-
-def _wrist_of_flange(robot: Robot, rot7: v.Frame, p7: v.Vec) -> v.Vec:
-    """r5 = p7 - d7 z7 (eq. 5)."""
-    return v.sub(p7, v.scale(robot.d7, rot7[2]))
-
-
-def _dh_list(robot: Robot, q: tuple, first: int = 0) -> list:
-    """The paper's DH angles `sign * q + offset` of joints `first + 1 .. first + len(q)`, one
-    array each (struct of arrays: no stacking in the step)."""
-    return [robot.sign[..., i] * a + robot.offset[..., i] for i, a in enumerate(q, start=first)]
-
-
-def _wrist_jacobian_soa(robot: Robot, qp: tuple) -> tuple:
-    """r5 (paper frame), the four columns of J5 (robot convention), and R_4's columns.
-
-    Column k of J5 is `sign_k z_{k-1} × (r5 - O_{k-1})` (revolute joints), equal to
-    `jax.jacfwd` of `wrist_center` (tested).
-    """
-    arm = _upper_arm(robot, qp)
-    return arm.r5, arm.cols, arm.frame4
-
-
-class _UpperArm(NamedTuple):
-    """What one step needs of joints 1-4 (paper frame): the wrist centre, J5's columns, frame 4
-    (columns and origin) and the signed joint axes `sign_k z_{k-1}`, whose combination
-    `ω4 = Σ_k sign_k z_{k-1} q̇_k` is the angular velocity of frame 4."""
-
-    r5: v.Vec
-    cols: tuple
-    frame4: v.Frame
-    o4: v.Vec
-    axes: tuple
-
-
-def _upper_arm(robot: Robot, qp: tuple) -> _UpperArm:
-    chain = _paper_chain(robot, _dh_list(robot, qp), 4)
-    frame4, o4 = chain[3]
-    r5 = v.add(o4, v.scale(robot.d5, frame4[2]))
-    axes = [((0.0, 0.0, 1.0), (0.0, 0.0, 0.0))] + [(f[2], o) for f, o in chain[:3]]
-    signed = tuple(v.scale(robot.sign[..., k], z) for k, (z, _) in enumerate(axes))
-    cols = tuple(v.cross(z, v.sub(r5, o)) for z, (_, o) in zip(signed, axes, strict=True))
-    return _UpperArm(*v.materialize((r5, cols, frame4, o4, signed)))
-
-
-def _frame_rate(axes: tuple, qp_rate: tuple, frame: v.Frame) -> v.Frame:
-    """Ṙ = [ω]x R for the frame moved by the joints with `axes` at the rates `qp_rate`."""
-    omega = functools.reduce(v.add, (v.scale(r, z) for z, r in zip(axes, qp_rate, strict=True)))
-    return tuple(v.cross(omega, c) for c in frame)
-
-
-def _cofactors(a: tuple) -> tuple:
-    """Cofactors `(c00, c01, c02, c11, c12, c22)` and determinant of the symmetric 3x3
-    `A = (a00, a01, a02, a11, a12, a22)`."""
-    a00, a01, a02, a11, a12, a22 = a
-    c00 = a11 * a22 - a12 * a12
-    c01 = a02 * a12 - a01 * a22
-    c02 = a01 * a12 - a02 * a11
-    c11 = a00 * a22 - a02 * a02
-    c12 = a01 * a02 - a00 * a12
-    c22 = a00 * a11 - a01 * a01
-    return (c00, c01, c02, c11, c12, c22), a00 * c00 + a01 * c01 + a02 * c02
-
-
-def _solve3(a: tuple, b: v.Vec) -> v.Vec:
-    """`A⁻¹ b` for symmetric 3x3 `A = (a00, a01, a02, a11, a12, a22)`, by the adjugate."""
-    (c00, c01, c02, c11, c12, c22), det = _cofactors(a)
-    inv_det = 1 / det
-    return (
-        inv_det * (c00 * b[0] + c01 * b[1] + c02 * b[2]),
-        inv_det * (c01 * b[0] + c11 * b[1] + c12 * b[2]),
-        inv_det * (c02 * b[0] + c12 * b[1] + c22 * b[2]),
-    )
-
-
-def _gram(cols) -> tuple:
-    """The six entries of J Jᵀ for J given by its columns."""
-    entry = lambda i, j: sum(c[i] * c[j] for c in cols)  # noqa: E731
-    return entry(0, 0), entry(0, 1), entry(0, 2), entry(1, 1), entry(1, 2), entry(2, 2)
-
-
-def _det3(a: tuple) -> jax.Array:
-    return _cofactors(a)[1]
-
-
-def _dls_rate(cols, target: v.Vec, k, z0):
-    """q̇_p of eq. 18: J5ᵀ (J5 J5ᵀ + k I)⁻¹ target + (I - J5⁺ J5) z0, J5⁺ the damped inverse."""
-    gram = _gram(cols)
-    damped = (gram[0] + k, gram[1], gram[2], gram[3] + k, gram[4], gram[5] + k)
-    x = v.materialize(_solve3(damped, target))
-    rate = [v.dot(c, x) for c in cols]
-    if z0 is not None:
-        jz = (
-            sum(c[0] * z for c, z in zip(cols, z0, strict=True)),
-            sum(c[1] * z for c, z in zip(cols, z0, strict=True)),
-            sum(c[2] * z for c, z in zip(cols, z0, strict=True)),
-        )
-        y = _solve3(damped, jz)
-        rate = [r + z - v.dot(c, y) for r, z, c in zip(rate, z0, cols, strict=True)]
-    return tuple(rate)
-
-
-def _damping(w, eps0, w0):
-    """k of eq. 19: ε0 (1 + cos(π w / w0)) / 2 below w0, else 0."""
-    _, cos = _math.sincos(np.pi * jnp.minimum(w / w0, 1.0))
-    return jnp.where(w < w0, 0.5 * eps0 * (1 + cos), 0.0)
-
-
-def _wrap_near(x, ref):
-    """`x + 2πn` nearest to `ref`."""
-    return x - 2 * np.pi * jnp.round((x - ref) / (2 * np.pi))
-
-
-def _wrist_angles(robot: Robot, frame4, rot7, previous, tiny):
-    """q5..q7 (robot convention) reaching `rot7`, the wrist branch nearest to `previous`.
-
-    Both wrist branches (t5, t6, t7) and (t5 + π, -t6, t7 + π) are candidates, each moved by
-    multiples of 2π next to `previous`; at the wrist singularity q5 keeps its previous value and
-    q7 takes q5 ± q7, so the branch stays continuous through it.
-    """
-    (c5, s5), (c6, s6), (c7, s7) = wrist_sines(wrist_dots(frame4, rot7), tiny)
-    t5, t6, t7 = _math.atan2(s5, c5), _math.atan2(s6, c6), _math.atan2(s7, c7)
-    t5, t6, t7, c6, s6 = v.materialize((t5, t6, t7, c6, s6))
-    sign, offset = robot.sign[..., 4:], robot.offset[..., 4:]
-    # Previous angles in the paper's convention, to measure distances there.
-    d5, d6, d7 = (sign[..., i] * previous[i] + offset[..., i] for i in range(3))
-    candidates = ((t5, t6, t7), (t5 + np.pi, -t6, t7 + np.pi))
-    near = [
-        tuple(_wrap_near(c, d) for c, d in zip(cand, (d5, d6, d7), strict=True))
-        for cand in candidates
-    ]
-    cost = [sum((c - d) ** 2 for c, d in zip(cand, (d5, d6, d7), strict=True)) for cand in near]
-    first = cost[0] <= cost[1]
-    a5, a6, a7 = (jnp.where(first, x, y) for x, y in zip(near[0], near[1], strict=True))
-    # At the singularity only q5 + q7 (c6 > 0) or q5 - q7 (c6 < 0) is defined: keep q5.
-    at_singular = s6 < tiny**0.5
-    sum57 = a5 + jnp.where(c6 >= 0, a7, -a7)
-    a5 = jnp.where(at_singular, d5, a5)
-    a7 = jnp.where(at_singular, _wrap_near(jnp.where(c6 >= 0, sum57 - a5, a5 - sum57), d7), a7)
-    return tuple(sign[..., i] * (a - offset[..., i]) for i, a in enumerate((a5, a6, a7)))
-
-
-@dataclasses.dataclass(frozen=True)
-class JointLimitAvoidance:
-    """Null-space term `z0 = -gain ∇H(q)` for q1..q4, with the joint-limit cost (Liégeois)
-
-        H(q) = Σ_i ((q_i - mid_i) / half_range_i)²,   mid, half_range from q_min, q_max,
-
-    so that `z0_i = -2 gain (q_i - mid_i) / half_range_i²` (rad/s): the self-motion pushes the
-    first four joints towards the middle of their ranges. Use as `track(..., null_space=...)`.
-    """
-
-    gain: float = 1.0
-
-    def __call__(self, robot: Robot, q: jax.Array) -> jax.Array:
-        mid = 0.5 * (robot.q_min + robot.q_max)[..., :4]
-        half = 0.5 * (robot.q_max - robot.q_min)[..., :4]
-        return -2 * self.gain * (q[..., :4] - mid) / (half * half)
-
-
-@dataclasses.dataclass(frozen=True)
-class ManipulabilityIncrease:
-    """Null-space term `z0 = gain ∇w(q1..q4)` (rad/s), the gradient of the manipulability
-    `w = sqrt(det(J5 J5ᵀ))` (by autodiff): the self-motion moves away from singularities.
-    """
-
-    gain: float = 1.0
-
-    def __call__(self, robot: Robot, q: jax.Array) -> jax.Array:
-        def total(qp):  # the batch elements are independent: the gradient of the sum is theirs
-            _, cols, _ = _wrist_jacobian_soa(robot, qp)
-            return jnp.sum(v.safe_sqrt(_det3(_gram(cols))))
-
-        grad = jax.grad(total)(tuple(q[..., i] for i in range(4)))
-        return self.gain * jnp.stack(grad, axis=-1)
-
-
-def _tool_errors(robot: Robot, frame: v.Frame, origin: v.Vec, rot7: v.Frame, p7: v.Vec):
-    """Position (m) and geodesic rotation (rad) error of the tool on the reached flange frame
-    `(frame, origin)` against the desired flange pose (paper frame; the base keeps lengths and
-    angles)."""
-    p_tool = v.unstack(robot.tool[..., :3, 3])
-    gap = v.sub(v.add(v.sub(origin, p7), v.frame_vec(frame, p_tool)), v.frame_vec(rot7, p_tool))
-    return jnp.sqrt(v.dot(gap, gap)), _frame_angle(frame, rot7)
-
-
-def _axpy(a, x: tuple, y: tuple) -> tuple:
-    return tuple(yi + a * xi for xi, yi in zip(x, y, strict=True))
 
 
 def track(
@@ -317,16 +129,14 @@ def track(
         swivel, branch: used only to choose the default `q0`.
         dt: time step, s (default 1 ms).
         gain: K of eq. 18, 1/s (scalar); default `DEFAULT_GAIN`. The step must keep
-            `gain * dt` below 2 ("euler") or 2.785 ("rk4"), where the discrete error dynamics
-            are stable; larger products raise `ValueError`.
+            `gain * dt` below the integrator's bound (below), where the discrete error
+            dynamics are stable; larger products raise `ValueError`.
         eps0, w0: ε0 (m²) and w0 (m³) of eq. 19; defaults `DEFAULT_EPS0`, `DEFAULT_W0`.
         null_space: optional `z0(robot, q) -> (..., 4)` (rad/s), added through
             `(I - J5⁺ J5) z0` (eq. 18).
-        integrator: "euler" (the paper's explicit Euler step) or "rk4" (classical Runge-Kutta
-            on the closed-loop ODE of eq. 18, four evaluations of the law per step).
-        method: "decoupled" (the paper's: J5 for q1..q4, analytic wrist) or "full" (the
-            reference baseline: the same DLS law on all seven joints with the 6x7 Jacobian of
-            eq. 14, twist feedback on position and orientation; no null-space term).
+        integrator: a name of `integrators.INTEGRATORS`, the step of the closed-loop ODE of
+            eq. 18: {integrators}.
+        method: {methods} (twist feedback on position and orientation; no null-space term).
         steps: number of steps; default `round(max duration / dt) + 1` (t = 0 to the duration
             inclusive), which needs a concrete duration.
 
@@ -337,19 +147,20 @@ def track(
     method) runs as parallel parts of the batch, one a core (`cobot_ik._parallel`), with the
     same result bit for bit; under `jit` (and in `sharded`, `solve_in_chunks`) it is one program.
     """
-    if integrator not in _INTEGRATORS:
-        raise ValueError(f"integrator must be one of {_INTEGRATORS}, got {integrator!r}.")
-    if method not in ("decoupled", "full"):
-        raise ValueError(f"method must be 'decoupled' or 'full', got {method!r}.")
-    if method == "full" and null_space is not None:
+    if integrator not in INTEGRATORS:
+        raise ValueError(f"integrator must be one of {tuple(INTEGRATORS)}, got {integrator!r}.")
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {tuple(METHODS)}, got {method!r}.")
+    if method != "decoupled" and null_space is not None:
         raise ValueError("null_space is only supported with method='decoupled'.")
     if not dt > 0:
         raise ValueError(f"dt must be positive (s), got {dt}.")
-    if _checks.is_concrete(gain) and np.any(np.asarray(gain) * dt >= _STABLE_GAIN_STEP[integrator]):
+    bound = INTEGRATORS[integrator].stable_gain_step
+    if _checks.is_concrete(gain) and np.any(np.asarray(gain) * dt >= bound):
         raise ValueError(
-            f"gain * dt = {np.max(np.asarray(gain)) * dt:g} must be below"
-            f" {_STABLE_GAIN_STEP[integrator]} for the {integrator} step to be stable (the error"
-            " obeys de/dt = -K e); reduce dt or the gain."
+            f"gain * dt = {np.max(np.asarray(gain)) * dt:g} must be below {bound} for the"
+            f" {integrator} step to be stable (the error obeys de/dt = -K e); reduce dt or the"
+            " gain."
         )
     if steps is None:
         if not _checks.is_concrete(path.duration):
@@ -366,18 +177,24 @@ def track(
     # under an outer `jit` that closes over the robot: the same program either way (and XLA
     # folds the identity base and tool, unit signs and zero offsets away).
     concrete = _checks.is_concrete(robot)
-    settings = (dt, steps, null_space, integrator, method)
+    options = TrackOptions(dt, steps, null_space, integrator, method)
     inputs = (path, q0, swivel, branch, gain, eps0, w0)
     if not concrete:
-        return _track_call(robot, None, inputs, settings)
+        return _track_call(robot, None, inputs, options)
     constant = _Constant(robot)
     batch = _batch(T_start.shape[:-2], q0, swivel, branch)
     # (The full-Jacobian baseline's batched 6x6 solves round differently in parts: not split.)
     if method == "decoupled" and _aligned(robot, path, batch):
         k = _parallel.parts(math.prod(batch), jax.tree.leaves((robot, inputs)))
         if k > 1:
-            return _track_parts(constant, inputs, settings, batch, k)
-    return _track_call(None, constant, inputs, settings)
+            return _track_parts(constant, inputs, options, batch, k)
+    return _track_call(None, constant, inputs, options)
+
+
+track.__doc__ = track.__doc__.format(
+    integrators="; ".join(f'"{name}" ({i.summary})' for name, i in INTEGRATORS.items()),
+    methods=" or ".join(f'"{name}" ({law.summary})' for name, law in METHODS.items()),
+)
 
 
 def _batch(path_batch: tuple, q0, swivel, branch) -> tuple:
@@ -402,7 +219,7 @@ def _padded(path: _Path, q0, swivel, branch, batch: tuple, m: int) -> tuple:
     return path._flatten_pad(batch, m), q0, pad(swivel, core_ndim=0), pad(branch, core_ndim=0)
 
 
-def _track_parts(constant, inputs, settings, batch: tuple, k: int) -> TrackResult:
+def _track_parts(constant, inputs, options, batch: tuple, k: int) -> TrackResult:
     """`_track_call` on the batch cut into `k` lane-aligned parts of the same length (the
     last padded by repeating the last path), run at once on the CPU cores (`_parallel`); the
     same numbers as the whole batch in one call."""
@@ -414,10 +231,10 @@ def _track_parts(constant, inputs, settings, batch: tuple, k: int) -> TrackResul
         cut = lambda x, core: x[i * rows : (i + 1) * rows] if jnp.ndim(x) > core else x  # noqa: E731
         fields = {f: cut(getattr(path, f), c) for f, c in path._CORE_NDIMS.items()}
         starts = (None if q0 is None else cut(q0, 1), cut(swivel, 0), cut(branch, 0))
-        return (None, constant, (path.replace(**fields), *starts, gain, eps0, w0), settings)
+        return (None, constant, (path.replace(**fields), *starts, gain, eps0, w0), options)
 
     args = [part(i) for i in range(k)]
-    key = (constant, settings, _parallel.signature(args[0][2]))
+    key = (constant, options, _parallel.signature(args[0][2]))
     return _join(_parallel.map_parts(_track_call, args, key), batch)
 
 
@@ -451,12 +268,11 @@ class _Constant:
 
 
 @functools.partial(jax.jit, static_argnums=(1, 3))
-def _track_call(robot, constant, inputs, settings):
+def _track_call(robot, constant, inputs, options: TrackOptions):
     """The whole of `track` after its checks, one program: the plain call then compiles the
     same code as a call under an outer `jit` (`sharded`, `solve_in_chunks`). The barrier keeps
     XLA from folding the other numbers, which an outer `jit` may see as constants, into
     differently rounded code."""
-    dt, steps, null_space, integrator, method = settings
     path, q0, swivel, branch, gain, eps0, w0 = jax.lax.optimization_barrier(inputs)
     if constant is not None:
         robot = constant.robot
@@ -474,26 +290,10 @@ def _track_call(robot, constant, inputs, settings):
         q0 = ik(robot, path.pose(zero), swivel, branch).q
     q0 = jnp.broadcast_to(q0, ((m,) if aligned else batch) + (7,))
     keep = math.prod(batch) if aligned else None  # (the padding is not written out)
-    if method == "full":
-        result = _track_full(robot, path, q0, dt, steps, gain, eps0, w0, integrator, keep)
-    else:
-        result = _track(robot, path, q0, dt, steps, gain, eps0, w0, null_space, integrator, keep)
+    result = _run(robot, path, q0, Gains(gain, eps0, w0), options, keep)
     if not aligned:
         return result
     return TrackResult(result.t, *(unflatten(x, batch) for x in result[1:]))
-
-
-def _rk4_or_euler(rate, state, t, dt, integrator, first_rate):
-    """One step of the integrator for `state' = rate(state, t)`, given `rate(state, t)`."""
-    if integrator == "euler":
-        return _axpy(dt, first_rate, state)
-    k2 = rate(_axpy(dt / 2, first_rate, state), t + dt / 2)
-    k3 = rate(_axpy(dt / 2, k2, state), t + dt / 2)
-    k4 = rate(_axpy(dt, k3, state), t + dt)
-    slope = tuple(
-        (a + 2 * b + 2 * c + d) / 6 for a, b, c, d in zip(first_rate, k2, k3, k4, strict=True)
-    )
-    return _axpy(dt, slope, state)
 
 
 def _scan_steps(step, carry, times, q0, keep) -> TrackResult:
@@ -535,116 +335,13 @@ def _scan_steps(step, carry, times, q0, keep) -> TrackResult:
     return TrackResult(times, q, qd, *scalars)
 
 
-@functools.partial(jax.jit, static_argnames=("dt", "steps", "integrator", "keep"))
-def _track_full(robot, path, q0, dt, steps, gain, eps0, w0, integrator, keep):
-    """The baseline: DLS on the full 6x7 Jacobian (eq. 14 with the damping of eqs. 17, 19)."""
+@functools.partial(jax.jit, static_argnames=("options", "keep"))
+def _run(robot, path, q0, gains: Gains, options: TrackOptions, keep):
+    """The scan of `options.method`'s step over the time steps, into a `TrackResult`."""
     dtype = q0.dtype
     robot = robot.astype(dtype)
-    times = jnp.arange(steps, dtype=dtype) * dt
-    sign = [robot.sign[..., i] for i in range(7)]
-
-    def desired(t):
-        (rot7, p7), (rot7_dot, p7_dot) = _desired(robot, path, t)
-        # ω from Ṙ = [ω]x R: ω = ½ Σ_i r_i × ṙ_i over the columns.
-        omega = v.scale(0.5, functools.reduce(v.add, map(v.cross, rot7, rot7_dot)))
-        return rot7, p7, p7_dot, omega
-
-    def rate(q, t, want=None):
-        rot7, p7, p7_dot, omega = desired(t) if want is None else want
-        chain = _paper_chain(robot, _dh_list(robot, q), 7)
-        frame7, o7 = chain[-1]
-        axes = [((0.0, 0.0, 1.0), (0.0, 0.0, 0.0))] + [(f[2], o) for f, o in chain[:6]]
-        cols = [
-            (*v.scale(s, v.cross(z, v.sub(o7, o))), *v.scale(s, z))
-            for s, (z, o) in zip(sign, axes, strict=True)
-        ]
-        J = jnp.stack([jnp.stack(jnp.broadcast_arrays(*c), -1) for c in cols], -1)  # (..., 6, 7)
-        # Orientation error ½ Σ_i r_i × r_i,d (small-angle log of R_d Rᵀ), position error.
-        e_rot = v.scale(0.5, functools.reduce(v.add, map(v.cross, frame7, rot7)))
-        e_pos = v.sub(p7, o7)
-        target = jnp.stack(
-            jnp.broadcast_arrays(
-                *v.add(p7_dot, v.scale(gain, e_pos)), *v.add(omega, v.scale(gain, e_rot))
-            ),
-            -1,
-        )
-        gram = J @ jnp.swapaxes(J, -1, -2)
-        w = v.safe_sqrt(jnp.linalg.det(gram))
-        k = _damping(w, eps0, w0)
-        x = jnp.linalg.solve(gram + k[..., None, None] * jnp.eye(6, dtype=dtype), target[..., None])
-        qd = (jnp.swapaxes(J, -1, -2) @ x)[..., 0]
-        return tuple(qd[..., i] for i in range(7)), (w, k)
-
-    def step(q, t):
-        want = desired(t)
-        qd, (w, k) = rate(q, t, want)
-        rot7, p7 = want[0], want[1]
-        r5, _, _ = _wrist_jacobian_soa(robot, q[:4])
-        gap5 = v.sub(_wrist_of_flange(robot, rot7, p7), r5)
-        flange = _paper_chain(robot, _dh_list(robot, q), 7)[-1]
-        out = (q, qd, jnp.sqrt(v.dot(gap5, gap5)), *_tool_errors(robot, *flange, rot7, p7), w, k)
-        q_next = _rk4_or_euler(lambda q, t: rate(q, t)[0], q, t, dt, integrator, qd)
-        return q_next, out
-
-    return _scan_steps(step, tuple(q0[..., i] for i in range(7)), times, q0, keep)
-
-
-@functools.partial(jax.jit, static_argnames=("dt", "steps", "null_space", "integrator", "keep"))
-def _track(robot, path, q0, dt, steps, gain, eps0, w0, null_space, integrator, keep):
-    dtype = q0.dtype
-    robot = robot.astype(dtype)
-    tiny = 16 * float(jnp.finfo(dtype).eps)
-    times = jnp.arange(steps, dtype=dtype) * dt
-
-    def rate(qp, previous, t, r5_d=None, r5_d_rate=None):
-        """q̇_p of eq. 18 at (q_p, t), with what the step reports."""
-        if r5_d is None:
-            (rot7, p7), (rot7_dot, p7_dot) = _desired(robot, path, t)
-            r5_d = _wrist_of_flange(robot, rot7, p7)
-            r5_d_rate = _wrist_of_flange(robot, rot7_dot, p7_dot)
-        arm = _upper_arm(robot, qp)
-        r5, cols = arm.r5, arm.cols
-        w = v.safe_sqrt(_det3(_gram(cols)))
-        k = _damping(w, eps0, w0)
-        e = v.sub(r5_d, r5)
-        target = v.add(r5_d_rate, v.scale(gain, e))
-        z0 = None
-        if null_space is not None:
-            z = null_space(robot, jnp.stack(jnp.broadcast_arrays(*qp, *previous), axis=-1))
-            z0 = tuple(z[..., i] for i in range(4))
-        qp_rate = _dls_rate(cols, target, k, z0)
-        return v.materialize((qp_rate, (jnp.sqrt(v.dot(e, e)), w, k)))
-
-    def step(carry, t):
-        qp, previous = carry
-        (rot7, p7), (rot7_dot, p7_dot) = _desired(robot, path, t)
-        rot7, p7, rot7_dot, p7_dot = v.materialize((rot7, p7, rot7_dot, p7_dot))
-        r5_d = _wrist_of_flange(robot, rot7, p7)
-        r5_d_rate = _wrist_of_flange(robot, rot7_dot, p7_dot)
-        qp_rate, (wrist_error, w, k) = rate(qp, previous, t, r5_d, r5_d_rate)
-        # The wrist solve and its rate along (Ṙ_4, Ṙ_d), Ṙ_4 = [ω4]x R_4 in closed form.
-        arm = _upper_arm(robot, qp)
-        wrist, wrist_rate = jax.jvp(
-            lambda frame4, rot7: _wrist_angles(robot, frame4, rot7, previous, tiny),
-            (arm.frame4, rot7),
-            (_frame_rate(arm.axes, qp_rate, arm.frame4), rot7_dot),
-        )
-        wrist, wrist_rate = v.materialize((wrist, wrist_rate))
-        # The reached flange: frames 5-7 continue this step's frame 4.
-        flange = _chain_from(robot, arm.frame4, arm.o4, _dh_list(robot, wrist, 4), 4)[-1]
-        out = (
-            qp + wrist,
-            qp_rate + wrist_rate,
-            wrist_error,
-            *_tool_errors(robot, *flange, rot7, p7),
-            w,
-            k,
-        )
-        # Euler, or classical RK4 on the closed-loop ODE q̇_p = f(q_p, t) of eq. 18 (with the
-        # wrist held at this step's solution for the null-space term).
-        qp_next = _rk4_or_euler(lambda qp, t: rate(qp, wrist, t)[0], qp, t, dt, integrator, qp_rate)
-        return (qp_next, wrist), out
-
-    qp0 = tuple(q0[..., i] for i in range(4))
-    wrist0 = tuple(q0[..., i] for i in range(4, 7))
-    return _scan_steps(step, (qp0, wrist0), times, q0, keep)
+    times = jnp.arange(options.steps, dtype=dtype) * options.dt
+    law = METHODS[options.method]
+    integrator = INTEGRATORS[options.integrator]
+    step = law.make_step(robot, path, gains, options.null_space, integrator, options.dt)
+    return _scan_steps(step, law.start(q0), times, q0, keep)

@@ -16,9 +16,10 @@ import jaxlie
 import numpy as np
 
 from . import _checks, _math
+from . import _spline as spline
 from . import _vec as v
 from ._chunk import flatten_pad
-from .rotations import _euler_zyz_frame_rate
+from .rotations import euler_zyz_frame_rate
 
 __all__ = ["ArcPath", "LinePath", "SampledPath", "motion_law"]
 
@@ -129,7 +130,7 @@ class LinePath(_Path):
     def frame_rate(self, t):
         s, s_dot = motion_law(t, self.duration)
         position, velocity = _lerp_rate(self.p_start, self.p_end, s, s_dot)
-        rotation, rotation_rate = _euler_zyz_frame_rate(
+        rotation, rotation_rate = euler_zyz_frame_rate(
             *_lerp_rate(self.euler_start, self.euler_end, s, s_dot)
         )
         return (rotation, position), (rotation_rate, velocity)
@@ -203,40 +204,10 @@ class ArcPath(_Path):
         )
         speed = radius * sweep * s_dot  # m/s along the arc
         velocity = tuple(speed * (cos * e2[..., i] - sin * e1[..., i]) for i in range(3))
-        rotation, rotation_rate = _euler_zyz_frame_rate(
+        rotation, rotation_rate = euler_zyz_frame_rate(
             *_lerp_rate(self.euler_start, self.euler_end, s, s_dot)
         )
         return (rotation, position), (rotation_rate, velocity)
-
-
-def _spline_second_derivatives(times: jax.Array, values: jax.Array) -> jax.Array:
-    """Second derivatives `(n, k)` of the natural cubic spline through `values (n, k)`."""
-    n = times.shape[0]
-    if n < 3:
-        return jnp.zeros_like(values)
-    h = jnp.diff(times)
-    slopes = jnp.diff(values, axis=0) / h[:, None]
-    rhs = 6 * jnp.diff(slopes, axis=0)  # (n - 2, k)
-    diag = 2 * (h[:-1] + h[1:])
-    lower = jnp.concatenate([jnp.zeros(1, h.dtype), h[1:-1]])
-    upper = jnp.concatenate([h[1:-1], jnp.zeros(1, h.dtype)])
-    inner = jax.lax.linalg.tridiagonal_solve(lower, diag, upper, rhs)
-    zero = jnp.zeros((1, values.shape[1]), values.dtype)
-    return jnp.concatenate([zero, inner, zero])
-
-
-def _spline_eval(times, values, second, t):
-    """The natural cubic spline of `_spline_second_derivatives` at scalar `t` (clamped)."""
-    t = jnp.clip(t, times[0], times[-1])
-    i = jnp.clip(jnp.searchsorted(times, t, side="right") - 1, 0, times.shape[0] - 2)
-    h = times[i + 1] - times[i]
-    a = (times[i + 1] - t) / h
-    b = (t - times[i]) / h
-    return (
-        a * values[i]
-        + b * values[i + 1]
-        + ((a**3 - a) * second[i] + (b**3 - b) * second[i + 1]) * (h * h / 6)
-    )
 
 
 @jax.tree_util.register_dataclass
@@ -292,7 +263,7 @@ class SampledPath(_Path):
         )
         quats = quats * jnp.cumprod(flips, axis=-1)[..., None]
         positions = poses[..., :3, 3]
-        curvature = jnp.vectorize(_spline_second_derivatives, signature="(n),(n,k)->(n,k)")
+        curvature = jnp.vectorize(spline.second_derivatives, signature="(n),(n,k)->(n,k)")
         return cls(
             times,
             positions,
@@ -306,8 +277,8 @@ class SampledPath(_Path):
         """Interpolated tool pose at time `t` (s): `(..., 4, 4)`; held outside the samples."""
 
         def one(times, p, q, cp, cq, t):
-            position = _spline_eval(times, p, cp, t)
-            quat = _spline_eval(times, q, cq, t)
+            position = spline.evaluate(times, p, cp, t)
+            quat = spline.evaluate(times, q, cq, t)
             rotation = jaxlie.SO3(quat / jnp.linalg.norm(quat)).as_matrix()
             return _pose(rotation, position)
 
