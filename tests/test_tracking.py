@@ -1,5 +1,8 @@
 """The decoupled DLS tracker (eqs. 15-19) on the paper's experiments, batches and gradients."""
 
+import dataclasses
+from typing import ClassVar
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -95,6 +98,56 @@ def test_gradients_through_the_tracker_match_finite_differences():
         e[k] = h
         fd = (loss(path.p_end, q0 + e) - loss(path.p_end, q0 - e)) / (2 * h)
         assert float(g_q0[k]) == pytest.approx(float(fd), rel=1e-5, abs=1e-7)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class UserLine:
+    """A user's own path class, outside the package and from public names only: a straight
+    line at a fixed orientation timed by eq. 20, following the path protocol (`pose`,
+    `duration`, `core_ndims`; no `frame_rate`, so the tracker differentiates `pose`)."""
+
+    p_start: jax.Array
+    p_end: jax.Array
+    euler: jax.Array
+    duration: jax.Array
+    core_ndims: ClassVar[dict[str, int]] = {"p_start": 1, "p_end": 1, "euler": 1, "duration": 0}
+
+    def pose(self, t):
+        s, _ = ck.motion_law(t, self.duration)
+        p = self.p_start + s[..., None] * (self.p_end - self.p_start)
+        rot = jnp.broadcast_to(ck.euler_zyz(self.euler), (*p.shape[:-1], 3, 3))
+        top = jnp.concatenate([rot, p[..., :, None]], axis=-1)
+        bottom = jnp.broadcast_to(jnp.array([0.0, 0.0, 0.0, 1.0], p.dtype), (*p.shape[:-1], 1, 4))
+        return jnp.concatenate([top, bottom], axis=-2)
+
+
+def test_a_users_path_class_tracks_like_the_librarys_and_batches_lane_aligned():
+    lines = perturbed_paths(100)
+    user = UserLine(lines.p_start, lines.p_end, lines.euler_start, lines.duration)
+    same = lines.replace(euler_end=lines.euler_start)  # the same paths as LinePaths
+    a, b = ck.track(ck.PAPER_ARM, user), ck.track(ck.PAPER_ARM, same)
+    for x, y in zip(a[1:], b[1:], strict=True):  # autodiff against closed-form rates
+        np.testing.assert_allclose(x, y, rtol=0, atol=1e-11)
+    # Padded and cut field by field: a path's result is bit for bit the same in a batch of any
+    # length, run as parts on the cores (100 paths) or as one program (37), or alone.
+    short = ck.track(ck.PAPER_ARM, jax.tree.map(lambda x: x[:37], user))
+    alone = ck.track(ck.PAPER_ARM, jax.tree.map(lambda x: x[36:37], user))
+    for x, y, z in zip(a[1:], short[1:], alone[1:], strict=True):
+        np.testing.assert_array_equal(x[:37], y)
+        np.testing.assert_array_equal(y[36:37], z)
+
+
+def test_a_path_class_must_declare_the_core_axes_of_every_field():
+    @jax.tree_util.register_dataclass
+    @dataclasses.dataclass(frozen=True)
+    class Incomplete(UserLine):
+        core_ndims: ClassVar[dict[str, int]] = {"p_start": 1, "p_end": 1, "duration": 0}
+
+    lines = perturbed_paths(20)
+    path = Incomplete(lines.p_start, lines.p_end, lines.euler_start, lines.duration)
+    with pytest.raises(ValueError, match=r"core_ndims must name every field.*'euler'"):
+        ck.track(ck.PAPER_ARM, path, steps=3)
 
 
 def test_bad_arguments_raise():

@@ -44,6 +44,7 @@ from .tracking import TrackResult as TrackResult
 from .tracking import track as track
 from .trajectory import ArcPath as ArcPath
 from .trajectory import LinePath as LinePath
+from .trajectory import Path as Path
 from .trajectory import SampledPath as SampledPath
 from .trajectory import motion_law as motion_law
 

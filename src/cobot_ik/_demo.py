@@ -22,13 +22,11 @@ import pathlib
 import sys
 import time
 
-ROBOT_NAMES = ("paper", "iiwa7", "iiwa14")
-
 
 def _robot(name: str):
-    import cobot_ik as ck
+    from .robot import PRESETS
 
-    return {"paper": ck.PAPER_ARM, "iiwa7": ck.IIWA7, "iiwa14": ck.IIWA14}[name]
+    return PRESETS[name]
 
 
 def _median_seconds(fn, *args, repeats: int = 3) -> float:

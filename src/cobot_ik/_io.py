@@ -31,13 +31,12 @@ from pathlib import Path
 import numpy as np
 
 from ._math import tolerances
-from .robot import IIWA7, IIWA14, PAPER_ARM, Robot
+from .robot import PRESETS, Robot
 
 POSITION_COLUMNS = ("x", "y", "z")
 EULER_COLUMNS = ("phi", "theta", "psi")
 QUATERNION_COLUMNS = ("qw", "qx", "qy", "qz")
 TIME_COLUMN = "t"
-ROBOTS = {"paper": PAPER_ARM, "iiwa7": IIWA7, "iiwa14": IIWA14}
 ROBOT_KEYS = ("name", "d1", "d3", "d5", "d7", "q_min", "q_max", "sign", "offset", "base", "tool")
 _FIELD_SHAPES = {"d1": (), "d3": (), "d5": (), "d7": (), "base": (4, 4), "tool": (4, 4)}
 _ZERO_QUATERNION = 1e-9
@@ -328,8 +327,8 @@ def load_robot(spec: str) -> Robot:
     """A preset (`paper`, `iiwa7`, `iiwa14`) or a robot read from a .toml or .json file of
     the `Robot` fields: d1, d3, d5, d7 (m, required), q_min, q_max, sign, offset (7 numbers
     each, rad), base, tool (4 x 4), name."""
-    if spec.lower() in ROBOTS:
-        return ROBOTS[spec.lower()]
+    if spec.lower() in PRESETS:
+        return PRESETS[spec.lower()]
     p = Path(spec)
     if p.suffix.lower() not in (".toml", ".json"):
         if p.is_file():
@@ -337,7 +336,7 @@ def load_robot(spec: str) -> Robot:
                 f"robot file {spec}: unknown extension {p.suffix!r}; use .toml, .json."
             )
         raise InputError(
-            f"unknown robot {spec!r}: give one of {', '.join(ROBOTS)} or a .toml or .json file."
+            f"unknown robot {spec!r}: give one of {', '.join(PRESETS)} or a .toml or .json file."
         )
     if not p.is_file():
         raise InputError(f"robot file {spec}: no such file.")

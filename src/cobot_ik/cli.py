@@ -29,10 +29,9 @@ import sys
 import jax
 
 from .integrators import INTEGRATORS
+from .objectives import NAMED
+from .robot import PRESETS
 from .tracking import DEFAULT_GAIN
-
-ROBOT_NAMES = ("paper", "iiwa7", "iiwa14")
-
 
 # --- solve and track ----------------------------------------------------------------------------
 
@@ -101,18 +100,6 @@ examples:
   cobot-ik track path.npz --swivel 1.0 --dt 5e-4 --integrator rk4 -o trajectory.npz
 """
 
-OBJECTIVES = {
-    "limit": "joint-limit cost Σ ((q - mid) / half range)² (limit_cost), the default",
-    "barrier": "0 away from the joint limits, steep near them (LimitBarrier())",
-    "manipulability": "-sqrt(det J Jᵀ) of the tool (manipulability_cost)",
-    "wrist-manipulability": "-sqrt(det J5 J5ᵀ) of the wrist centre",
-    "singularity": "sum of the three costs below",
-    "shoulder-singularity": "nearness of the wrist centre to the z0 axis",
-    "elbow-singularity": "nearness to a stretched or folded elbow (sin t4 = 0)",
-    "wrist-singularity": "nearness to sin t6 = 0",
-    "elbow-up": "the elbow above the shoulder-wrist line (ElbowPreference())",
-    "any": "none: the middle of the widest feasible swivel interval (objective=None), fastest",
-}
 
 NULL_SPACE = ("joint-limits", "manipulability")
 SOLVE_CHUNK = 4_096  # ck.solve holds about 0.2 MB of intermediates per pose
@@ -121,26 +108,8 @@ TRACK_CHUNK = 10_000
 
 
 def _objective(name: str):
-    """The objective of an `--objective` name (see OBJECTIVES)."""
-    from . import objectives as o
-
-    singularity = (
-        o.shoulder_singularity_cost,
-        o.elbow_singularity_cost,
-        o.wrist_singularity_cost,
-    )
-    return {
-        "limit": lambda: o.limit_cost,
-        "barrier": o.LimitBarrier,
-        "manipulability": lambda: o.manipulability_cost,
-        "wrist-manipulability": lambda: o.wrist_manipulability_cost,
-        "singularity": lambda: o.weighted_sum(*((1.0, f) for f in singularity)),
-        "shoulder-singularity": lambda: singularity[0],
-        "elbow-singularity": lambda: singularity[1],
-        "wrist-singularity": lambda: singularity[2],
-        "elbow-up": o.ElbowPreference,
-        "any": lambda: None,
-    }[name]()
+    """The objective of an `--objective` name (see `objectives.NAMED`)."""
+    return NAMED[name].make()
 
 
 def _progress(args, **bar) -> dict | bool:
@@ -386,7 +355,7 @@ def build_parser() -> argparse.ArgumentParser:
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     raw = argparse.RawDescriptionHelpFormatter
 
-    objectives = "\n".join(f"  {k:21} {v}" for k, v in OBJECTIVES.items())
+    objectives = "\n".join(f"  {k:21} {v.summary}" for k, v in NAMED.items())
     p = commands.add_parser(
         "solve",
         help="inverse kinematics of a file of poses",
@@ -406,11 +375,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     mode.add_argument(
         "--objective",
-        choices=list(OBJECTIVES),
+        choices=list(NAMED),
         default=None,  # not "limit": argparse would miss `--swivel θ --objective limit`
         metavar="NAME",
         help="minimise this objective over swivel angles and branches: "
-        + ", ".join(OBJECTIVES)
+        + ", ".join(NAMED)
         + " (default limit; see below)",
     )
     mode.add_argument(
@@ -480,7 +449,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = commands.add_parser(
         "demo", help="the paper's experiments, batched: errors, throughput, figures"
     )
-    p.add_argument("--robot", choices=ROBOT_NAMES, default="paper")
+    p.add_argument("--robot", choices=tuple(PRESETS), default="paper")
     p.add_argument("--n", type=int, default=100_000, help="number of poses")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--paths", type=int, default=64, help="perturbed paths per experiment")

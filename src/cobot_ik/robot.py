@@ -152,3 +152,6 @@ IIWA7 = Robot(d1=0.340, d3=0.400, d5=0.400, d7=0.126, name="iiwa7", **_IIWA_MAP)
 
 IIWA14 = Robot(d1=0.360, d3=0.420, d5=0.400, d7=0.126, name="iiwa14", **_IIWA_MAP)
 """KUKA LBR iiwa 14 R820, in the robot's own joint convention (q = 0: straight up)."""
+
+PRESETS: dict[str, Robot] = {"paper": PAPER_ARM, "iiwa7": IIWA7, "iiwa14": IIWA14}
+"""The preset robots by the names the command line and robot files use (`--robot NAME`)."""

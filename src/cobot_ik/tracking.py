@@ -35,7 +35,7 @@ from ._dls import METHODS, Gains, JointLimitAvoidance, ManipulabilityIncrease
 from .analytic import ik
 from .integrators import INTEGRATORS
 from .robot import Robot, batch_shape
-from .trajectory import _Path
+from .trajectory import batchable, cut_paths, pad_paths
 
 __all__ = [
     "DEFAULT_EPS0",
@@ -205,18 +205,19 @@ def _batch(path_batch: tuple, q0, swivel, branch) -> tuple:
 
 
 def _aligned(robot: Robot, path, batch: tuple) -> bool:
-    """Whether a `track` call runs lane-aligned (`_chunk`): a batch of the library's paths on
-    one robot (a single path is tracked as it is, for latency)."""
-    return isinstance(path, _Path) and not batch_shape(robot) and batch != ()
+    """Whether a `track` call runs lane-aligned (`_chunk`): a batch of `batchable` paths (the
+    library's, or any following the path protocol) on one robot (a single path is tracked as
+    it is, for latency)."""
+    return batchable(path) and not batch_shape(robot) and batch != ()
 
 
-def _padded(path: _Path, q0, swivel, branch, batch: tuple, m: int) -> tuple:
+def _padded(path, q0, swivel, branch, batch: tuple, m: int) -> tuple:
     """The path(s) and starts broadcast to `batch`, flattened and padded to `m` by repeating
     the last (`_chunk.flatten_pad`); q0 (if given), swivel and branch without batch axes stay
     as they are (they broadcast)."""
     pad = functools.partial(flatten_pad, batch=batch, m=m, keep_unbatched=True)
     q0 = None if q0 is None else pad(q0, core_ndim=1)
-    return path._flatten_pad(batch, m), q0, pad(swivel, core_ndim=0), pad(branch, core_ndim=0)
+    return pad_paths(path, batch, m), q0, pad(swivel, core_ndim=0), pad(branch, core_ndim=0)
 
 
 def _track_parts(constant, inputs, options, batch: tuple, k: int) -> TrackResult:
@@ -229,9 +230,9 @@ def _track_parts(constant, inputs, options, batch: tuple, k: int) -> TrackResult
 
     def part(i: int) -> tuple:
         cut = lambda x, core: x[i * rows : (i + 1) * rows] if jnp.ndim(x) > core else x  # noqa: E731
-        fields = {f: cut(getattr(path, f), c) for f, c in path._CORE_NDIMS.items()}
         starts = (None if q0 is None else cut(q0, 1), cut(swivel, 0), cut(branch, 0))
-        return (None, constant, (path.replace(**fields), *starts, gain, eps0, w0), options)
+        part_path = cut_paths(path, i * rows, (i + 1) * rows)
+        return (None, constant, (part_path, *starts, gain, eps0, w0), options)
 
     args = [part(i) for i in range(k)]
     key = (constant, options, _parallel.signature(args[0][2]))

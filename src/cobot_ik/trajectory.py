@@ -1,8 +1,25 @@
 """Paths of the end effector: the motion law of eq. 20 and path pytrees with `pose(t)`.
 
-A path is a pytree (its fields are leaves, so a batch of paths is a path with batched fields)
-with a method `pose(t) -> (..., 4, 4)`, the desired tool pose in the world frame at time `t`
-(s), differentiable in `t` and in the fields, and a field `duration` (s).
+The path protocol, what `track` needs of a path (the library's `LinePath`, `ArcPath` and
+`SampledPath` follow it, and so can a user's class, with no private name):
+
+- a pytree whose fields are its leaves: a batch of paths is a path with batched fields
+  (a frozen dataclass registered with `jax.tree_util.register_dataclass`);
+- `pose(t) -> (..., 4, 4)`: the desired tool pose in the world frame at time `t` (s),
+  differentiable in `t` (and in the fields, for gradients through `track`);
+- `duration`: a field `(...)`, s;
+- `core_ndims`: a class attribute mapping each field's name to its number of trailing
+  (non-batch) axes, e.g. `{"p_start": 1, "duration": 0}`. With it, a batch of paths is
+  broadcast, flattened and padded field by field, tracked lane-aligned (each path's result bit
+  for bit that of the path alone) and cut into parts on the CPU's cores: the speed of the
+  library's own paths. A path without it is tracked as it is, in one program;
+- optionally `frame_rate(t) -> ((R_cols, p), (R_cols_dot, p_dot))`: the pose as struct of arrays
+  (rotation columns and position, each entry an array of the batch shape) and its time
+  derivative, in closed form. Without it the tracker differentiates `pose` in `t` by
+  forward-mode autodiff.
+
+`Path` is a base class with `replace`, `frame` and the autodiff `frame_rate`; subclassing it is
+optional.
 """
 
 from __future__ import annotations
@@ -21,7 +38,7 @@ from . import _vec as v
 from ._chunk import flatten_pad
 from .rotations import euler_zyz_frame_rate
 
-__all__ = ["ArcPath", "LinePath", "SampledPath", "motion_law"]
+__all__ = ["ArcPath", "LinePath", "Path", "SampledPath", "motion_law"]
 
 
 def motion_law(t, duration, s_start=0.0, s_end=1.0) -> tuple[jax.Array, jax.Array]:
@@ -63,25 +80,56 @@ def _pose(rotation: jax.Array, position: jax.Array) -> jax.Array:
     return jnp.concatenate([top, bottom], axis=-2)
 
 
-class _Path:
-    _CORE_NDIMS: ClassVar[dict[str, int]]  # each field's number of trailing (non-batch) axes
+def batchable(path) -> bool:
+    """Whether `path` declares its fields' core axes (`core_ndims`, see the module doc), so
+    that a batch of it can be padded and cut field by field."""
+    return dataclasses.is_dataclass(path) and isinstance(getattr(path, "core_ndims", None), dict)
+
+
+def _checked_core_ndims(path) -> dict[str, int]:
+    fields = {f.name for f in dataclasses.fields(path) if f.init}
+    core = path.core_ndims
+    if set(core) != fields:
+        raise ValueError(
+            f"{type(path).__name__}.core_ndims must name every field once: missing"
+            f" {sorted(fields - set(core))}, unknown {sorted(set(core) - fields)}."
+        )
+    return core
+
+
+def pad_paths(path, batch: tuple, m: int):
+    """A `batchable` path broadcast to `batch`, flattened and padded to `m` paths by repeating
+    the last (`_chunk.flatten_pad`), so that every path is evaluated by the same vector code.
+    Fields of two or more core axes (samples) without batch axes stay shared: broadcasting them
+    could take gigabytes."""
+    return dataclasses.replace(
+        path,
+        **{
+            f: flatten_pad(getattr(path, f), batch, k, m, keep_unbatched=k >= 2)
+            for f, k in _checked_core_ndims(path).items()
+        },
+    )
+
+
+def cut_paths(path, start: int, stop: int):
+    """Paths `start:stop` of a flattened, padded batch (`pad_paths`); fields without batch axes
+    stay whole."""
+    cut = lambda x, core: x[start:stop] if jnp.ndim(x) > core else x  # noqa: E731
+    return dataclasses.replace(
+        path, **{f: cut(getattr(path, f), k) for f, k in _checked_core_ndims(path).items()}
+    )
+
+
+class Path:
+    """An optional base class of paths (see the module doc for the protocol): `replace`, and
+    `frame` and `frame_rate` by autodiff of `pose`. A subclass is a frozen dataclass with a
+    `pose(t)` method, a `duration` field and a `core_ndims` class attribute."""
+
+    core_ndims: ClassVar[dict[str, int]]  # each field's number of trailing (non-batch) axes
 
     def replace(self, **changes):
         """A copy with some fields changed."""
         return dataclasses.replace(self, **changes)
-
-    def _flatten_pad(self, batch: tuple, m: int):
-        """The path(s) broadcast to `batch`, flattened and padded to `m` paths by repeating the
-        last (`_chunk.flatten_pad`), so that every path is evaluated by the same vector code.
-        Sample arrays (two core axes) without batch axes stay shared: broadcasting them
-        could take gigabytes."""
-        return dataclasses.replace(
-            self,
-            **{
-                f: flatten_pad(getattr(self, f), batch, k, m, keep_unbatched=k >= 2)
-                for f, k in self._CORE_NDIMS.items()
-            },
-        )
 
     def frame(self, t) -> tuple[v.Frame, v.Vec]:
         """The pose of `pose(t)` as struct of arrays: (rotation columns, position), each
@@ -98,7 +146,7 @@ class _Path:
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
-class LinePath(_Path):
+class LinePath(Path):
     """A straight line with ZYZ Euler angles interpolated linearly, both timed by eq. 20.
 
     Fields (leaves; leading batch axes allowed):
@@ -112,7 +160,7 @@ class LinePath(_Path):
     euler_start: jax.Array
     euler_end: jax.Array
     duration: jax.Array
-    _CORE_NDIMS: ClassVar[dict[str, int]] = {
+    core_ndims: ClassVar[dict[str, int]] = {
         "p_start": 1,
         "p_end": 1,
         "euler_start": 1,
@@ -138,7 +186,7 @@ class LinePath(_Path):
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
-class ArcPath(_Path):
+class ArcPath(Path):
     """The circular arc from `p_start` through `p_via` to `p_end`, timed by eq. 20 in its angle;
     ZYZ Euler angles interpolated linearly by the same law (the paper's curvilinear case).
 
@@ -154,7 +202,7 @@ class ArcPath(_Path):
     euler_start: jax.Array
     euler_end: jax.Array
     duration: jax.Array
-    _CORE_NDIMS: ClassVar[dict[str, int]] = {
+    core_ndims: ClassVar[dict[str, int]] = {
         "p_start": 1,
         "p_via": 1,
         "p_end": 1,
@@ -212,7 +260,7 @@ class ArcPath(_Path):
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
-class SampledPath(_Path):
+class SampledPath(Path):
     """Poses sampled at increasing times, interpolated smoothly (C2) through every sample.
 
     Positions: a natural cubic spline per coordinate. Orientations: the unit quaternions of
@@ -231,7 +279,7 @@ class SampledPath(_Path):
     position_curvature: jax.Array
     quaternion_curvature: jax.Array
     duration: jax.Array
-    _CORE_NDIMS: ClassVar[dict[str, int]] = {
+    core_ndims: ClassVar[dict[str, int]] = {
         "times": 1,
         "positions": 2,
         "quaternions": 2,
