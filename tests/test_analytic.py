@@ -394,7 +394,7 @@ def test_vmap_over_robots_and_poses():
 
 def test_chunked_batches_equal_the_direct_solve(monkeypatch):
     """Large batches run in chunks (the last one overlapping); values and gradients agree."""
-    from cobot_ik import _chunk
+    from cobot_ik import _batch
 
     robot = ck.IIWA14
     q = random_q(robot, 103, seed=22)  # a batch shape no other test compiles
@@ -404,7 +404,7 @@ def test_chunked_batches_equal_the_direct_solve(monkeypatch):
     direct = ck.ik(robot, T, swivel, branch)
     loss = lambda T, s: jnp.sum(jnp.sin(ck.ik(robot, T, s, branch).q))  # noqa: E731
     grads = jax.grad(loss, argnums=(0, 1))(T, swivel)
-    monkeypatch.setattr(_chunk, "CHUNK", 16)
+    monkeypatch.setattr(_batch, "CHUNK", 16)
     jax.clear_caches()  # so that the jitted solver is traced again, now in chunks
     chunked = ck.ik(robot, T, swivel, branch)
     assert "scan" in str(jax.make_jaxpr(lambda T: ck.ik(robot, T, swivel, branch))(T))

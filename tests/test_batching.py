@@ -32,7 +32,7 @@ def _assert_same(a, b) -> None:
 def test_ik_equals_the_plain_call():
     # 10 poses in chunks of 4: 4 + 4 + 2 (padded to 4 by repeating the last pose); per-pose
     # swivel angles and branches. Bit for bit the plain calls on the chunks and the plain call
-    # on all 10 (the batches are lane-aligned, see `cobot_ik._chunk`).
+    # on all 10 (the batches are lane-aligned, see `cobot_ik._batch`).
     T = _poses(10)
     rng = np.random.default_rng(1)
     swivel, branch = rng.uniform(-np.pi, np.pi, 10), rng.integers(0, 8, 10).astype(np.int32)

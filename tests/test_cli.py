@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import cobot_ik as ck
-from cobot_ik import _io
+from cobot_ik import _write
 from cobot_ik.cli import main
 
 from helpers import angle_error, random_q
@@ -332,7 +332,7 @@ def test_ik_round_trip_npy(runs, work):
     q = np.load(d / "ik.npy")
     record = np.load(d / "ik.status.npy")
     assert q.shape == (N, 7) and q.dtype == np.float64
-    assert record.dtype == _io.STATUS_DTYPE and record.shape == (N,)
+    assert record.dtype == _write.STATUS_DTYPE and record.shape == (N,)
     assert np.all(record["ok"]) and np.all(record["status"] & int(ck.FAILURE) == 0)
     assert np.all(record["swivel"] == SWIVEL) and np.all(record["branch"] == BRANCH)
     assert angle_error(q, data["q_ik"]).max() < 1e-9
@@ -443,9 +443,9 @@ def test_atomic_write_leaves_nothing_on_failure(tmp_path):
         raise RuntimeError("disk full")
 
     with pytest.raises(RuntimeError):
-        _io.write_atomically({a: lambda f: f.write(b"new"), b: fail})
+        _write.write_atomically({a: lambda f: f.write(b"new"), b: fail})
     assert a.read_bytes() == b"old" and not b.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.npy"]
-    _io.write_atomically({a: lambda f: f.write(b"new"), b: lambda f: f.write(b"too")})
+    _write.write_atomically({a: lambda f: f.write(b"new"), b: lambda f: f.write(b"too")})
     assert a.read_bytes() == b"new" and b.read_bytes() == b"too"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.npy", "b.npy"]

@@ -17,7 +17,7 @@ from matplotlib.figure import Figure
 from PIL import Image
 
 import cobot_ik as ck
-from cobot_ik import _plot3d, plot
+from cobot_ik import _arm3d, _plot3d, plot
 
 from helpers import make_random_robot
 
@@ -93,7 +93,7 @@ def test_skeleton_vertices_are_the_link_origins():
         np.testing.assert_allclose(seg[0], frames[-1, 6, :3, 3], atol=1e-12)
         direction = (seg[1] - seg[0]) / np.linalg.norm(seg[1] - seg[0])
         np.testing.assert_allclose(direction, frames[-1, 6, :3, k], atol=1e-12)
-        assert _lines(ax, f"flange {name}")[-1].get_color() == _plot3d.AXIS_COLORS[k]
+        assert _lines(ax, f"flange {name}")[-1].get_color() == _arm3d.AXIS_COLORS[k]
     # The tool (not the identity here) ends at T_7 · tool.
     tool_end = _xyz(_lines(ax, "tool")[-1])[-1]
     np.testing.assert_allclose(tool_end, (frames[-1, 6] @ np.asarray(robot.tool))[:3, 3])

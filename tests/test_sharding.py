@@ -1,6 +1,6 @@
 """Sharded and chunked batches of ik, track and optimize_swivel (float64) are bit for bit the plain
 call on the whole batch: the entry points pad their batches to whole vector-loop iterations
-(`cobot_ik._chunk`), so that a pose's result does not depend on the length of the batch it is
+(`cobot_ik._batch`), so that a pose's result does not depend on the length of the batch it is
 solved in (`test_a_result_is_the_same_in_a_batch_of_any_length`).
 
 The sharded part runs in a subprocess with two CPU devices
@@ -127,7 +127,7 @@ def test_chunked_track_and_optimize_swivel_equal_the_plain_call():
 def test_a_result_is_the_same_in_a_batch_of_any_length():
     """What makes the chunked and sharded runs exact: a pose (or path) in a batch of another
     length and at another place gives the same bits as in one batch of 64. (Without the lane
-    alignment of `cobot_ik._chunk`, batches of 1, 3, 5, 7 or 13 poses differed from the batch
+    alignment of `cobot_ik._batch`, batches of 1, 3, 5, 7 or 13 poses differed from the batch
     of 64 by up to 8e-16 in ik.) One unbatched pose is solved unpadded, for latency, and
     agrees to rounding."""
     robot = ck.IIWA14
@@ -156,16 +156,16 @@ def test_a_result_is_the_same_in_a_batch_of_any_length():
 
 def test_track_split_over_the_cores_equals_one_program(monkeypatch):
     """An eager `track` of enough paths runs as one program per core on parts of the batch
-    (`cobot_ik._parallel`); the parts are lane-aligned, so the result is the one program's,
+    (`cobot_ik._batch`); the parts are lane-aligned, so the result is the one program's,
     bit for bit, here with a 2-D batch, the default start, a null-space term and RK4 (64
     paths in 2 parts, without them, in the any-length test when it runs alone)."""
-    from cobot_ik import _parallel
+    from cobot_ik import _batch
 
     robot = ck.IIWA14
     paths = ck.paper.curvilinear(robot).perturbed(50).path
     grid = jax.tree.map(lambda x: x.reshape((2, 25, *x.shape[1:])), paths)  # a 2-D batch
     swivel = np.linspace(-0.5, 0.5, 50).reshape(2, 25)
-    monkeypatch.setattr(_parallel, "cores", lambda: 3)
+    monkeypatch.setattr(_batch, "cores", lambda: 3)
     run = lambda: ck.track(  # noqa: E731
         robot,
         grid,
@@ -174,15 +174,15 @@ def test_track_split_over_the_cores_equals_one_program(monkeypatch):
         null_space=ck.JointLimitAvoidance(0.5),
         integrator="rk4",
     )
-    monkeypatch.setattr(_parallel, "MIN_ROWS", 16)
-    assert _parallel.parts(50, jax.tree.leaves(grid)) == 3  # 3 parts of 32, 46 rows padding
+    monkeypatch.setattr(_batch, "MIN_ROWS", 16)
+    assert _batch.parts(50, jax.tree.leaves(grid)) == 3  # 3 parts of 32, 46 rows padding
     split = run()
-    monkeypatch.setattr(_parallel, "MIN_ROWS", 10**9)
+    monkeypatch.setattr(_batch, "MIN_ROWS", 10**9)
     whole = run()
     assert split.q.shape == (2, 25, 41, 7) and split.wrist_error.shape == (2, 25, 41)
     for x, y in zip(split, whole, strict=True):
         np.testing.assert_array_equal(x, y)
     # under an outer jit the call is one program whatever the batch
-    monkeypatch.setattr(_parallel, "MIN_ROWS", 16)
+    monkeypatch.setattr(_batch, "MIN_ROWS", 16)
     for x, y in zip(jax.jit(run)(), whole, strict=True):
         np.testing.assert_array_equal(x, y)

@@ -159,7 +159,7 @@ def write_figures(results: dict, out: str | os.PathLike) -> list[pathlib.Path]:
     import numpy as np
 
     from . import plot
-    from ._io import write_atomically
+    from ._write import write_atomically
     from .paper import PAPER_POSITION_ERROR
 
     out = pathlib.Path(out)

@@ -1,4 +1,5 @@
-"""Files of the `cobot-ik` command: poses and paths in, joint solutions out, robot files.
+"""Files of the `cobot-ik` command, input side: poses and paths in, checked. Robot files are
+read by `_robot_file`, outputs written by `_write`.
 
 Everything here is NumPy and the standard library: input is read and checked completely
 before any JAX computation starts, and every problem raises `InputError` with one sentence
@@ -11,34 +12,21 @@ Input formats (see `cobot-ik solve --help`):
           `phi, theta, psi` (rad, R = Rz(phi) Ry(theta) Rz(psi)) or a quaternion
           `qw, qx, qy, qz` (normalised; zero is rejected); paths add a time column `t` (s).
           Column names are case-insensitive, in any order; other columns are ignored.
-
-Outputs are written atomically: to a temporary file in the target's directory, then renamed
-over the target (`os.replace`), so a failure never leaves a half-written file.
 """
 
 from __future__ import annotations
 
-import itertools
-import json
-import math
-import os
-import tempfile
-import tomllib
 import warnings
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from ._math import tolerances
-from .robot import PRESETS, Robot
 
 POSITION_COLUMNS = ("x", "y", "z")
 EULER_COLUMNS = ("phi", "theta", "psi")
 QUATERNION_COLUMNS = ("qw", "qx", "qy", "qz")
 TIME_COLUMN = "t"
-ROBOT_KEYS = ("name", "d1", "d3", "d5", "d7", "q_min", "q_max", "sign", "offset", "base", "tool")
-_FIELD_SHAPES = {"d1": (), "d3": (), "d5": (), "d7": (), "base": (4, 4), "tool": (4, 4)}
 _ZERO_QUATERNION = 1e-9
 
 
@@ -321,164 +309,3 @@ def read_path(path: str) -> tuple[np.ndarray, np.ndarray]:
         where = f"line {rows[i]}" if rows is not None else f"t[{i}]"
         raise InputError(f"{p}: times must increase strictly; {where} is {t[i]} after {t[i - 1]}.")
     return t, T
-
-
-def load_robot(spec: str) -> Robot:
-    """A preset (`paper`, `iiwa7`, `iiwa14`) or a robot read from a .toml or .json file of
-    the `Robot` fields: d1, d3, d5, d7 (m, required), q_min, q_max, sign, offset (7 numbers
-    each, rad), base, tool (4 x 4), name."""
-    if spec.lower() in PRESETS:
-        return PRESETS[spec.lower()]
-    p = Path(spec)
-    if p.suffix.lower() not in (".toml", ".json"):
-        if p.is_file():
-            raise InputError(
-                f"robot file {spec}: unknown extension {p.suffix!r}; use .toml, .json."
-            )
-        raise InputError(
-            f"unknown robot {spec!r}: give one of {', '.join(PRESETS)} or a .toml or .json file."
-        )
-    if not p.is_file():
-        raise InputError(f"robot file {spec}: no such file.")
-    try:
-        text = p.read_text(encoding="utf-8")
-        data = tomllib.loads(text) if p.suffix.lower() == ".toml" else json.loads(text)
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError, json.JSONDecodeError) as err:
-        raise InputError(f"robot file {spec}: {' '.join(str(err).split())}") from None
-    if not isinstance(data, dict):
-        kind = type(data).__name__
-        raise InputError(f"robot file {spec}: must hold a table of fields, got a {kind}.")
-    unknown = sorted(set(data) - set(ROBOT_KEYS))
-    if unknown:
-        raise InputError(
-            f"robot file {spec}: unknown key(s) {', '.join(unknown)}; allowed:"
-            f" {', '.join(ROBOT_KEYS)}."
-        )
-    missing = [k for k in ("d1", "d3", "d5", "d7") if k not in data]
-    if missing:
-        raise InputError(f"robot file {spec}: missing link length(s) {', '.join(missing)} (m).")
-    fields = {}
-    for key, value in data.items():
-        if key == "name":
-            if not isinstance(value, str):
-                raise InputError(f"robot file {spec}: name must be a string.")
-            fields[key] = value
-            continue
-        shape = _FIELD_SHAPES.get(key, (7,))
-        fields[key] = _numbers(value, shape, f"robot file {spec}: {key}")
-    fields.setdefault("name", p.stem)
-    try:
-        return Robot(**fields)
-    except ValueError as err:
-        raise InputError(f"robot file {spec}: {' '.join(str(err).split())}") from None
-
-
-def _numbers(value, shape: tuple[int, ...], where: str):
-    """A number (shape ()) or nested lists of numbers of `shape`, as float64."""
-
-    def ok(x, shape) -> bool:
-        if not shape:
-            return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
-        return isinstance(x, list) and len(x) == shape[0] and all(ok(y, shape[1:]) for y in x)
-
-    if not ok(value, shape):
-        want = "a finite number" if not shape else f"{' x '.join(map(str, shape))} finite numbers"
-        raise InputError(f"{where} must be {want}, got {value!r}.")
-    return float(value) if not shape else np.asarray(value, dtype=np.float64)
-
-
-# --- writing ------------------------------------------------------------------------------------
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def write_atomically(writers: dict[Path, Callable]) -> None:
-    """Write several files all or nothing (as far as the file system allows): each
-    `writer(file)` writes into a temporary file (binary) in its target's directory; only when
-    all succeeded are they renamed over their targets."""
-    temps: dict[Path, str] = {}
-    mode = 0o666 & ~_umask()
-    path = next(iter(writers))
-    try:
-        for path, write in writers.items():
-            fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-            temps[path] = tmp
-            with os.fdopen(fd, "wb") as f:
-                write(f)
-                f.flush()
-                os.fsync(f.fileno())
-            os.chmod(tmp, mode)
-        for path, tmp in temps.items():
-            os.replace(tmp, path)
-    except OSError as err:
-        raise InputError(f"cannot write {path}: {err.strerror or err}.") from None
-    finally:
-        for tmp in temps.values():
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-
-
-def _csv_writer(columns: dict[str, np.ndarray], integer: set[str]):
-    """A writer of a CSV file with a header: floats in their shortest exact form (`repr`,
-    so that reading them back gives the same float64), the `integer` columns as integers."""
-    names = list(columns)
-    data = [
-        np.asarray(columns[c], np.int64 if c in integer else np.float64).tolist() for c in names
-    ]
-
-    def write(f) -> None:
-        f.write((",".join(names) + "\n").encode())
-        rows = zip(*data, strict=True)
-        while block := list(itertools.islice(rows, 65_536)):
-            f.write("".join(",".join(map(repr, row)) + "\n" for row in block).encode())
-
-    return write
-
-
-def status_path(out: Path) -> Path:
-    """`<name>.status.npy` beside `<name>.npy`."""
-    return out.with_name(out.stem + ".status.npy")
-
-
-STATUS_DTYPE = np.dtype(
-    [("ok", np.bool_), ("status", np.int32), ("swivel", np.float64), ("branch", np.int32)]
-)
-"""The per-pose record of `<name>.status.npy`."""
-
-
-def write_solutions(out: Path, q, ok, status, swivel, branch) -> list[Path]:
-    """Joint solutions `q (N, 7)` with `ok`, `status`, `swivel`, `branch` `(N,)` to a .npy
-    (+ `<name>.status.npy`) or .csv file; returns the paths written."""
-    n = len(q)
-    if out.suffix.lower() == ".npy":
-        record = np.empty(n, STATUS_DTYPE)
-        record["ok"], record["status"] = ok, status
-        record["swivel"], record["branch"] = swivel, branch
-        q = np.asarray(q, np.float64)
-        writers = {out: lambda f: np.save(f, q), status_path(out): lambda f: np.save(f, record)}
-    else:
-        columns = {f"q{i + 1}": q[:, i] for i in range(7)}
-        columns.update(ok=np.asarray(ok, np.int64), status=status, swivel=swivel, branch=branch)
-        writers = {out: _csv_writer(columns, {"ok", "status", "branch"})}
-    write_atomically(writers)
-    return list(writers)
-
-
-TRACK_CSV_COLUMNS = ("position_error", "rotation_error", "wrist_error", "manipulability")
-
-
-def write_track(out: Path, fields: dict[str, np.ndarray]) -> None:
-    """A tracked trajectory (the `TrackResult` fields, `t (n,)`, `q (n, 7)`, ...) to an .npz
-    (every field) or a .csv file (t, q1..q7 and `TRACK_CSV_COLUMNS`)."""
-    if out.suffix.lower() == ".npz":
-        arrays = {k: np.asarray(v) for k, v in fields.items()}
-        write_atomically({out: lambda f: np.savez(f, **arrays)})
-        return
-    columns = {"t": fields["t"]}
-    columns.update({f"q{i + 1}": fields["q"][:, i] for i in range(7)})
-    columns.update({c: fields[c] for c in TRACK_CSV_COLUMNS})
-    write_atomically({out: _csv_writer(columns, set())})

@@ -42,7 +42,8 @@ import numpy as np
 
 from . import _math
 from . import _vec as v
-from ._chunk import map_in_chunks
+from ._batch import map_in_chunks
+from ._limit_roots import singular_swivels
 from ._srs import BRANCH_VARIANT, PI
 from .closed_form import (
     Coefficients,
@@ -55,7 +56,6 @@ from .closed_form import (
     inside_limits,
     joint_variants,
     select_branch,
-    singular_swivels,
 )
 from .feasible import ROOTS, arc_states, arcs, branch_states, reached, run_ends, runs
 from .objectives import joint_terms, of_joints
@@ -63,7 +63,7 @@ from .robot import Robot
 
 STENCIL = np.array([-4.0, -1.0, -0.25, 0.0, 0.25, 1.0, 4.0])
 """Offsets of the points around each singular swivel angle, in units of its width
-(`closed_form.singular_swivels`): q1 and q3 (or q5 and q7) turn by about π across them."""
+(`_limit_roots.singular_swivels`): q1 and q3 (or q5 and q7) turn by about π across them."""
 _STENCIL_GAP = np.array([3.0, 0.75, 0.25, 0.25, 0.25, 0.75, 3.0])  # to the nearer neighbour
 
 FINE_STEPS = 3

@@ -29,7 +29,7 @@ import jax.numpy as jnp
 
 from . import _checks, _math
 from . import _vec as v
-from ._chunk import aligned_call, map_in_chunks
+from ._batch import aligned_call, map_in_chunks
 from ._srs import (
     BRANCH_SHIFT,
     BRANCH_SIGN,

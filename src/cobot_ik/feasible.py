@@ -25,6 +25,7 @@ import numpy as np
 
 from . import _checks, _math
 from . import _vec as v
+from ._limit_roots import limit_roots
 from ._srs import BRANCH_VARIANT, PI
 from .closed_form import (
     ROOTS,
@@ -33,7 +34,6 @@ from .closed_form import (
     dh_angles_at,
     inside_limits,
     joint_variants,
-    limit_roots,
 )
 from .robot import Robot
 from .status import Status
@@ -85,7 +85,7 @@ class Arcs(NamedTuple):
     the batch axes). Arc k runs from `start[k]` to `end[k]` (k < n; `end[n-1]` is
     `start[0] + 2π`); arcs k >= n do not exist (their start is `FAR`). With no root at all
     (n = 0) arc 0 is the whole circle. `flip[k]` is the joint variant `2 j + v` that crosses
-    its limit at `start[k]` (see `closed_form.limit_roots`), -1 for none."""
+    its limit at `start[k]` (see `_limit_roots.limit_roots`), -1 for none."""
 
     start: jax.Array
     end: jax.Array

@@ -37,7 +37,7 @@ def dh_angles(robot: Robot, q: jax.Array) -> jax.Array:
 
 @jax.jit
 def _fk(robot: Robot, q: jax.Array) -> jax.Array:
-    # Not split by _chunk.map_in_chunks: one fusion already, and chunking it was 3x slower.
+    # Not split by _batch.map_in_chunks: one fusion already, and chunking it was 3x slower.
     robot = robot.astype(q.dtype)
     frame, origin = srs.paper_chain(robot, srs.dh_angles(robot, q), 7)[-1]
     frame, origin = srs.apply_tool(robot, frame, origin)

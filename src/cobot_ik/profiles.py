@@ -28,10 +28,10 @@ import numpy as np
 import optax
 
 from . import _spline as spline
+from ._objective_args import join_objective, split_objective
 from .analytic import ik_one_branch
 from .objectives import LimitBarrier, limit_cost
 from .robot import Robot
-from .swivel import join_objective, split_objective
 
 __all__ = ["SwivelProfile", "optimize_profile"]
 

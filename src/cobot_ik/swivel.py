@@ -25,7 +25,6 @@ traces the search.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 from typing import NamedTuple
 
@@ -34,8 +33,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _checks, _implicit, _search
-from ._chunk import aligned_call, map_in_chunks
+from ._batch import aligned_call, map_in_chunks
 from ._math import tolerances
+from ._objective_args import join_objective, objective_of, per_pose_numbers, split_objective
 from ._srs import PI, wrap
 from .analytic import ik_one_branch
 from .closed_form import coefficients
@@ -124,94 +124,13 @@ class Solution(NamedTuple):
     value: jax.Array
 
 
-# --- objectives as jit arguments ----------------------------------------------------------------
-
-
-def _is_dynamic(leaf) -> bool:
-    return isinstance(leaf, jax.Array | np.ndarray | float | int) and not isinstance(leaf, bool)
-
-
-def split_objective(objective):
-    """`(dynamic leaves, static key)` of an objective pytree: numbers are traced, anything else
-    (plain functions) is part of the static key."""
-    leaves, treedef = jax.tree.flatten(objective)
-    dynamic = [leaf if _is_dynamic(leaf) else None for leaf in leaves]
-    static = tuple(None if _is_dynamic(leaf) else leaf for leaf in leaves)
-    return dynamic, (treedef, static)
-
-
-def join_objective(dynamic, key):
-    """The objective of `split_objective`'s parts."""
-    treedef, static = key
-    leaves = [s if d is None else d for d, s in zip(dynamic, static, strict=True)]
-    return jax.tree.unflatten(treedef, leaves)
-
-
-def _per_pose(objective, batch: tuple):
-    """`(leaves, rebuild)` for the fields of `objective` (or of the terms of a `WeightedSum`)
-    named by their class's `per_pose_fields`, each broadcast to `batch + (7,)`; `()` if none.
-
-    `rebuild(leaves)` is the objective with those fields replaced (for a chunk of poses)."""
-    places = []
-
-    def collect(obj, path):
-        names = getattr(type(obj), "per_pose_fields", ())
-        for name in names:
-            if getattr(obj, name) is not None:
-                places.append((path, name, getattr(obj, name)))
-        for i, term in enumerate(getattr(obj, "terms", ()) if not names else ()):
-            collect(term, (*path, i))
-
-    collect(objective, ())
-    if not places:
-        return ()
-    leaves = []
-    for _, name, value in places:
-        value = jnp.asarray(value)
-        if _checks.is_concrete(value) and not np.all(np.isfinite(np.asarray(value))):
-            raise ValueError(f"objective {name} must be finite (found NaN or inf).")
-        try:
-            leaves.append(jnp.broadcast_to(value, (*batch, 7)))
-        except ValueError as err:
-            raise ValueError(
-                f"objective {name} of shape {value.shape} does not broadcast with the poses'"
-                f" batch shape {batch} (it must be (..., 7))."
-            ) from err
-
-    def rebuild(new):
-        def replace(obj, path):
-            changes = {n: x for (p, n, _), x in zip(places, new, strict=True) if p == path}
-            if getattr(type(obj), "per_pose_fields", ()):
-                return dataclasses.replace(obj, **changes) if changes else obj
-            terms = getattr(obj, "terms", None)
-            if terms is None:
-                return obj
-            return dataclasses.replace(
-                obj, terms=tuple(replace(t, (*path, i)) for i, t in enumerate(terms))
-            )
-
-        return replace(objective, ())
-
-    return tuple(leaves), rebuild
-
-
 # --- the implicit derivative of the optimum -----------------------------------------------------
-
-
-def _objective_of(key):
-    """`phi(x, q)`: the objective of `key` with its numbers and the robot taken from x."""
-
-    def phi(x, q):
-        robot, T, dynamic = x
-        return join_objective(dynamic, key)(robot.astype(T.dtype), q)
-
-    return phi
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1, 2))
 def _optimum_tangent(key, tree, mask, leaves, tangents, theta, branch, lo, hi, ok):
     x = _implicit.Live(leaves, tree, mask, tangents)
-    return _implicit.optimum_tangent(_objective_of(key), x, theta, branch, lo, hi, ok)
+    return _implicit.optimum_tangent(objective_of(key), x, theta, branch, lo, hi, ok)
 
 
 @functools.partial(jax.jit, static_argnums=(0, 1))
@@ -271,7 +190,7 @@ def _found(robot, T, dynamic, key, branch, grid, restarts, steps) -> _search.Fou
     """The search on the concrete values (no derivatives through it)."""
     fixed = jax.lax.stop_gradient((robot, T, dynamic))
     objective = join_objective(fixed[2], key)
-    per_pose = _per_pose(objective, T.shape[:-2])
+    per_pose = per_pose_numbers(objective, T.shape[:-2])
     return _search.search(fixed[0], fixed[1], objective, branch, grid, restarts, steps, per_pose)
 
 
@@ -286,9 +205,9 @@ def _unfolded(robot: Robot) -> Robot:
 
 def _aligned(fn, T, objective, *extra):
     """`fn(T, objective, *extra)` on T's batch flattened and padded to whole vector loops
-    (`_chunk.aligned_call`), the objective's per-pose numbers and the `extra` per-pose arrays
+    (`_batch.aligned_call`), the objective's per-pose numbers and the `extra` per-pose arrays
     (scalars per pose) with it: a pose then gets the same bits in a batch of any length."""
-    per_pose = () if objective is None else _per_pose(objective, T.shape[:-2])
+    per_pose = () if objective is None else per_pose_numbers(objective, T.shape[:-2])
     leaves, rebuild = per_pose if per_pose else ((), None)
 
     def run(T, *rest):
@@ -444,7 +363,7 @@ def solve(
     if objective is None:
         return _checked(_solved(lambda r, T, _: _any_jit(r, T), None, (robot, T, ())), T)
     _check_settings(grid, restarts, steps)
-    _per_pose(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
+    per_pose_numbers(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
     dynamic, key = split_objective(objective)
     settings = (key, int(grid), int(restarts), int(steps))
     return _checked(_solved(_solve_jit, key, (robot, T, dynamic), *settings), T)
@@ -500,7 +419,7 @@ def optimize_swivel(
     _check_settings(grid, restarts, steps)
     branch = jnp.broadcast_to(branch, jnp.broadcast_shapes(branch.shape, T.shape[:-2]))
     T = jnp.broadcast_to(T, (*branch.shape, 4, 4))
-    _per_pose(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
+    per_pose_numbers(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
     dynamic, key = split_objective(objective)
     settings = (key, int(grid), int(restarts), int(steps))
     return _checked(_solved(_optimize_jit, key, (robot, T, dynamic), branch, *settings), T)
@@ -512,7 +431,7 @@ def optimize_swivel(
 @functools.partial(jax.jit, static_argnums=(3, 5))
 def _grid(robot, T, branch, n, dynamic, key):
     objective = join_objective(dynamic, key)
-    per_pose = _per_pose(objective, T.shape[:-2])
+    per_pose = per_pose_numbers(objective, T.shape[:-2])
     if per_pose:  # numbers per pose meet the configurations of their pose's grid
         leaves, rebuild = per_pose
         objective = rebuild([x[..., None, :] for x in leaves])
@@ -543,6 +462,6 @@ def swivel_grid(robot: Robot, T, n: int, objective=limit_cost, *, branch=0) -> S
         raise ValueError(f"n must be a positive integer, got {n!r}.")
     branch = jnp.broadcast_to(branch, jnp.broadcast_shapes(branch.shape, T.shape[:-2]))
     T = jnp.broadcast_to(T, (*branch.shape, 4, 4))
-    _per_pose(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
+    per_pose_numbers(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
     dynamic, key = split_objective(objective)
     return _grid(robot, T, branch, int(n), dynamic, key)

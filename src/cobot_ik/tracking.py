@@ -13,7 +13,7 @@ autodiff in time.
 One `lax.scan` runs over the time steps; leading batch axes of the path fields and of `q0` are
 tracked together, written as elementwise expressions on the batch (struct of arrays). q and qd
 are written in place into arrays of the result's layout at every step; outside `jit`, a large
-batch is cut into parts tracked at once on the CPU's cores (`_parallel`).
+batch is cut into parts tracked at once on the CPU's cores (`_batch`).
 """
 
 from __future__ import annotations
@@ -28,9 +28,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _checks, _parallel
+from . import _checks
 from . import _vec as v
-from ._chunk import aligned_length, flatten_pad, unflatten
+from ._batch import aligned_length, flatten_pad, map_parts, parts, signature, unflatten
 from ._dls import METHODS, Gains, JointLimitAvoidance, ManipulabilityIncrease
 from .analytic import ik
 from .integrators import INTEGRATORS
@@ -143,8 +143,8 @@ def track(
     Returns:
         `TrackResult`, see there.
 
-    On the CPU, a call outside `jit` with at least `2 * _parallel.MIN_ROWS` paths (decoupled
-    method) runs as parallel parts of the batch, one a core (`cobot_ik._parallel`), with the
+    On the CPU, a call outside `jit` with at least `2 * _batch.MIN_ROWS` paths (decoupled
+    method) runs as parallel parts of the batch, one a core (`cobot_ik._batch`), with the
     same result bit for bit; under `jit` (and in `sharded`, `solve_in_chunks`) it is one program.
     """
     if integrator not in INTEGRATORS:
@@ -182,10 +182,10 @@ def track(
     if not concrete:
         return _track_call(robot, None, inputs, options)
     constant = _Constant(robot)
-    batch = _batch(T_start.shape[:-2], q0, swivel, branch)
+    batch = _batch_shape(T_start.shape[:-2], q0, swivel, branch)
     # (The full-Jacobian baseline's batched 6x6 solves round differently in parts: not split.)
     if method == "decoupled" and _aligned(robot, path, batch):
-        k = _parallel.parts(math.prod(batch), jax.tree.leaves((robot, inputs)))
+        k = parts(math.prod(batch), jax.tree.leaves((robot, inputs)))
         if k > 1:
             return _track_parts(constant, inputs, options, batch, k)
     return _track_call(None, constant, inputs, options)
@@ -197,7 +197,7 @@ track.__doc__ = track.__doc__.format(
 )
 
 
-def _batch(path_batch: tuple, q0, swivel, branch) -> tuple:
+def _batch_shape(path_batch: tuple, q0, swivel, branch) -> tuple:
     """The batch shape of a `track` call: the path's broadcast with q0's or swivel's and
     branch's."""
     starts = (q0.shape[:-1],) if q0 is not None else (jnp.shape(swivel), jnp.shape(branch))
@@ -205,7 +205,7 @@ def _batch(path_batch: tuple, q0, swivel, branch) -> tuple:
 
 
 def _aligned(robot: Robot, path, batch: tuple) -> bool:
-    """Whether a `track` call runs lane-aligned (`_chunk`): a batch of `batchable` paths (the
+    """Whether a `track` call runs lane-aligned (`_batch`): a batch of `batchable` paths (the
     library's, or any following the path protocol) on one robot (a single path is tracked as
     it is, for latency)."""
     return batchable(path) and not batch_shape(robot) and batch != ()
@@ -213,7 +213,7 @@ def _aligned(robot: Robot, path, batch: tuple) -> bool:
 
 def _padded(path, q0, swivel, branch, batch: tuple, m: int) -> tuple:
     """The path(s) and starts broadcast to `batch`, flattened and padded to `m` by repeating
-    the last (`_chunk.flatten_pad`); q0 (if given), swivel and branch without batch axes stay
+    the last (`_batch.flatten_pad`); q0 (if given), swivel and branch without batch axes stay
     as they are (they broadcast)."""
     pad = functools.partial(flatten_pad, batch=batch, m=m, keep_unbatched=True)
     q0 = None if q0 is None else pad(q0, core_ndim=1)
@@ -222,7 +222,7 @@ def _padded(path, q0, swivel, branch, batch: tuple, m: int) -> tuple:
 
 def _track_parts(constant, inputs, options, batch: tuple, k: int) -> TrackResult:
     """`_track_call` on the batch cut into `k` lane-aligned parts of the same length (the
-    last padded by repeating the last path), run at once on the CPU cores (`_parallel`); the
+    last padded by repeating the last path), run at once on the CPU cores (`_batch`); the
     same numbers as the whole batch in one call."""
     path, q0, swivel, branch, gain, eps0, w0 = inputs
     rows = aligned_length(-(-math.prod(batch) // k))
@@ -235,8 +235,8 @@ def _track_parts(constant, inputs, options, batch: tuple, k: int) -> TrackResult
         return (None, constant, (part_path, *starts, gain, eps0, w0), options)
 
     args = [part(i) for i in range(k)]
-    key = (constant, options, _parallel.signature(args[0][2]))
-    return _join(_parallel.map_parts(_track_call, args, key), batch)
+    key = (constant, options, signature(args[0][2]))
+    return _join(map_parts(_track_call, args, key), batch)
 
 
 @functools.partial(jax.jit, static_argnums=1)
@@ -278,8 +278,8 @@ def _track_call(robot, constant, inputs, options: TrackOptions):
     if constant is not None:
         robot = constant.robot
     zero = jnp.asarray(0.0, jnp.result_type(*jax.tree.leaves(path)))
-    batch = _batch(jax.eval_shape(_pose, path, zero).shape[:-2], q0, swivel, branch)
-    # The library's paths run lane-aligned (`_chunk`): each path's result is then bit for bit
+    batch = _batch_shape(jax.eval_shape(_pose, path, zero).shape[:-2], q0, swivel, branch)
+    # The library's paths run lane-aligned (`_batch`): each path's result is then bit for bit
     # the same in a batch of any length, which makes chunked and sharded runs exact. One path
     # is tracked as it is, for latency.
     aligned = _aligned(robot, path, batch)

@@ -35,7 +35,7 @@ import numpy as np
 from . import _checks, _math
 from . import _spline as spline
 from . import _vec as v
-from ._chunk import flatten_pad
+from ._batch import flatten_pad
 from .rotations import euler_zyz_frame_rate
 
 __all__ = ["ArcPath", "LinePath", "Path", "SampledPath", "motion_law"]
@@ -99,7 +99,7 @@ def _checked_core_ndims(path) -> dict[str, int]:
 
 def pad_paths(path, batch: tuple, m: int):
     """A `batchable` path broadcast to `batch`, flattened and padded to `m` paths by repeating
-    the last (`_chunk.flatten_pad`), so that every path is evaluated by the same vector code.
+    the last (`_batch.flatten_pad`), so that every path is evaluated by the same vector code.
     Fields of two or more core axes (samples) without batch axes stay shared: broadcasting them
     could take gigabytes."""
     return dataclasses.replace(

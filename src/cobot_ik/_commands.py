@@ -1,0 +1,204 @@
+"""The work of `cobot-ik solve` and `cobot-ik track`, after their arguments are parsed: read and
+check the input completely, compute in chunks of fixed size (one compilation, bounded memory),
+write the outputs atomically, and summarise on stdout."""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+
+import jax
+
+from .objectives import NAMED
+
+NULL_SPACE = ("joint-limits", "manipulability")
+SOLVE_CHUNK = 4_096  # ck.solve holds about 0.2 MB of intermediates per pose
+IK_CHUNK = 100_000
+TRACK_CHUNK = 10_000
+
+
+def _objective(name: str):
+    """The objective of an `--objective` name (see `objectives.NAMED`)."""
+    return NAMED[name].make()
+
+
+def _progress(args, **bar) -> dict | bool:
+    """tqdm options, or False: a bar on stderr with --progress, or, by default, when stderr
+    is a terminal and the job runs longer than a second."""
+    wanted = sys.stderr.isatty() if args.progress is None else args.progress
+    if not wanted:
+        return False
+    return {"file": sys.stderr, "delay": 0.0 if args.progress else 1.0, **bar}
+
+
+def _status_summary(ok, status) -> str:
+    import numpy as np
+
+    from .status import Status
+
+    failed = ~np.asarray(ok)
+    counts = [
+        f"{flag.name} {int(np.sum((status[failed] & int(flag)) != 0))}"
+        for flag in Status
+        if flag and np.any(status[failed] & int(flag))
+    ]
+    return f"{int(failed.sum())} not ok" + (f" ({', '.join(counts)})" if counts else "")
+
+
+def run_solve(args) -> int:
+    """`cobot-ik solve`: read, check, solve in chunks, write."""
+    from . import _io, _robot_file, _write
+
+    out = _io.check_output(args.out, (".npy", ".csv"))
+    robot = _robot_file.load_robot(args.robot)
+    T = _io.read_poses(args.poses)
+    seeds = None if args.seed is None else _io.read_joints(args.seed, len(T))
+
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np
+
+    from . import analytic, swivel
+    from .batching import solve_in_chunks
+
+    n = len(T)
+    if args.swivel is not None:
+        theta, branch = args.swivel, args.branch
+
+        def fn(T):
+            return analytic.ik(robot, T, theta, branch)
+
+        chunk, what = args.chunk or IK_CHUNK, f"ik at swivel {theta:g} rad, branch {branch}"
+    elif args.seed is not None:
+        from .objectives import Nearest
+
+        def fn(T, seed):
+            return swivel.solve(robot, T, Nearest(seed))
+
+        chunk, what = args.chunk or SOLVE_CHUNK, f"solve nearest to the seeds of {args.seed}"
+    else:
+        objective = _objective(args.objective)
+
+        def fn(T):
+            return swivel.solve(robot, T, objective)
+
+        chunk, what = args.chunk or SOLVE_CHUNK, f"solve by the {args.objective} objective"
+    bar = _progress(args, desc="cobot-ik solve", unit="pose")
+    inputs = (T,) if seeds is None else (T, seeds)
+    sol = solve_in_chunks(fn, *inputs, chunk=chunk, progress=bar)
+    if args.swivel is not None:
+        swivels, branches = np.full(n, theta), np.full(n, branch, np.int32)
+    else:
+        swivels, branches = np.pi - np.mod(np.pi - sol.swivel, 2 * np.pi), sol.branch  # (-π, π]
+    written = _write.write_solutions(out, sol.q, sol.ok, sol.status, swivels, branches)
+    print(
+        f"cobot-ik solve: {n} poses of the {robot.name} arm, {what}: {int(np.sum(sol.ok))} ok,"
+        f" {_status_summary(sol.ok, sol.status)}; wrote {', '.join(map(str, written))}"
+    )
+    return 0
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class _Later:
+    """`path` from time `t0` on: `pose(t) = path.pose(t0 + t)` (a pytree: `t0` is traced, so
+    every segment of `_track_in_segments` runs the same compiled program)."""
+
+    path: object
+    t0: jax.Array
+    duration: jax.Array
+
+    def pose(self, t):
+        return self.path.pose(self.t0 + t)
+
+
+def _track_in_segments(robot, path, q0, steps: int, segment: int, progress, **options):
+    """`ck.track(robot, path, q0, steps=steps, **options)` as NumPy arrays, run in segments
+    of `segment` steps (bounded memory, a progress bar): each segment runs `segment + 1` steps
+    from the state its predecessor reached, keeps the first `segment`, and hands the last on.
+    Equal to one run up to rounding: the times are t0 + k dt instead of (k0 + k) dt, and a
+    segment's first wrist solution is chosen next to the configuration it starts from rather
+    than the one before (the same choice but exactly at the wrist singularity)."""
+    import numpy as np
+
+    from .batching import progress_bar
+    from .tracking import TrackResult, track
+
+    dt = options["dt"]
+    parts = []
+    bar = progress_bar(progress, steps)
+    try:
+        for start in range(0, steps, segment):
+            count = min(segment, steps - start)
+            t0 = np.float64(start * dt)
+            if steps <= segment:
+                res = track(robot, path, q0, steps=steps, **options)
+            else:
+                later = _Later(path, t0, path.duration - t0)
+                res = track(robot, later, q0, steps=segment + 1, **options)
+            host = {f: np.asarray(getattr(res, f)) for f in TrackResult._fields}
+            parts.append({f: x[:count] for f, x in host.items() if f != "t"})
+            if start + count < steps:
+                q0 = host["q"][count]
+            if bar is not None:
+                bar.update(count)
+    finally:
+        if bar is not None:
+            bar.close()
+    fields = {f: np.concatenate([p[f] for p in parts]) for f in parts[0]}
+    return {"t": np.arange(steps, dtype=np.float64) * dt, **fields}
+
+
+def run_track(args) -> int:
+    """`cobot-ik track`: read and check the path, track it from the IK of its first pose."""
+    from . import _io, _robot_file, _write
+
+    out = _io.check_output(args.out, (".csv", ".npz"))
+    robot = _robot_file.load_robot(args.robot)
+    t, T = _io.read_path(args.path)
+
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np
+
+    from .analytic import ik
+    from .status import describe
+    from .tracking import JointLimitAvoidance, ManipulabilityIncrease
+    from .trajectory import SampledPath
+
+    path = SampledPath.from_poses(t - t[0], T)
+    start = ik(robot, T[0], args.swivel, args.branch)
+    if not bool(start.ok):
+        flags = ", ".join(describe(int(start.status)))
+        print(
+            f"cobot-ik track: warning: the IK of the first pose at swivel {args.swivel:g} rad,"
+            f" branch {args.branch} is not ok ({flags}); tracking from it anyway",
+            file=sys.stderr,
+        )
+    null_space = {
+        None: None,
+        "joint-limits": JointLimitAvoidance,
+        "manipulability": ManipulabilityIncrease,
+    }[args.null_space]
+    steps = round(float(t[-1] - t[0]) / args.dt) + 1
+    fields = _track_in_segments(
+        robot,
+        path,
+        np.asarray(start.q),
+        steps,
+        args.chunk or TRACK_CHUNK,
+        _progress(args, desc="cobot-ik track", unit="step"),
+        dt=args.dt,
+        gain=args.gain,
+        integrator=args.integrator,
+        null_space=None if null_space is None else null_space(args.null_gain),
+    )
+    fields["t"] = fields["t"] + t[0]
+    _write.write_track(out, fields)
+    print(
+        f"cobot-ik track: {len(t)} samples over {t[-1] - t[0]:g} s, {steps} steps of {args.dt:g}"
+        f" s, the {robot.name} arm: position error max {fields['position_error'].max():.2e} m,"
+        f" rotation error max {fields['rotation_error'].max():.2e} rad; wrote {out}"
+    )
+    return 0
+
+
+# --- the parser ---------------------------------------------------------------------------------

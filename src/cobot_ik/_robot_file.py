@@ -1,0 +1,81 @@
+"""Robot files of the `cobot-ik` command: a preset by name, or a TOML or JSON file of the
+`Robot` fields, checked completely (`InputError` with one sentence naming the file and field)."""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from ._io import InputError
+from .robot import PRESETS, Robot
+
+ROBOT_KEYS = ("name", "d1", "d3", "d5", "d7", "q_min", "q_max", "sign", "offset", "base", "tool")
+_FIELD_SHAPES = {"d1": (), "d3": (), "d5": (), "d7": (), "base": (4, 4), "tool": (4, 4)}
+
+
+def load_robot(spec: str) -> Robot:
+    """A preset (`paper`, `iiwa7`, `iiwa14`) or a robot read from a .toml or .json file of
+    the `Robot` fields: d1, d3, d5, d7 (m, required), q_min, q_max, sign, offset (7 numbers
+    each, rad), base, tool (4 x 4), name."""
+    if spec.lower() in PRESETS:
+        return PRESETS[spec.lower()]
+    p = Path(spec)
+    if p.suffix.lower() not in (".toml", ".json"):
+        if p.is_file():
+            raise InputError(
+                f"robot file {spec}: unknown extension {p.suffix!r}; use .toml, .json."
+            )
+        raise InputError(
+            f"unknown robot {spec!r}: give one of {', '.join(PRESETS)} or a .toml or .json file."
+        )
+    if not p.is_file():
+        raise InputError(f"robot file {spec}: no such file.")
+    try:
+        text = p.read_text(encoding="utf-8")
+        data = tomllib.loads(text) if p.suffix.lower() == ".toml" else json.loads(text)
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError, json.JSONDecodeError) as err:
+        raise InputError(f"robot file {spec}: {' '.join(str(err).split())}") from None
+    if not isinstance(data, dict):
+        kind = type(data).__name__
+        raise InputError(f"robot file {spec}: must hold a table of fields, got a {kind}.")
+    unknown = sorted(set(data) - set(ROBOT_KEYS))
+    if unknown:
+        raise InputError(
+            f"robot file {spec}: unknown key(s) {', '.join(unknown)}; allowed:"
+            f" {', '.join(ROBOT_KEYS)}."
+        )
+    missing = [k for k in ("d1", "d3", "d5", "d7") if k not in data]
+    if missing:
+        raise InputError(f"robot file {spec}: missing link length(s) {', '.join(missing)} (m).")
+    fields = {}
+    for key, value in data.items():
+        if key == "name":
+            if not isinstance(value, str):
+                raise InputError(f"robot file {spec}: name must be a string.")
+            fields[key] = value
+            continue
+        shape = _FIELD_SHAPES.get(key, (7,))
+        fields[key] = _numbers(value, shape, f"robot file {spec}: {key}")
+    fields.setdefault("name", p.stem)
+    try:
+        return Robot(**fields)
+    except ValueError as err:
+        raise InputError(f"robot file {spec}: {' '.join(str(err).split())}") from None
+
+
+def _numbers(value, shape: tuple[int, ...], where: str):
+    """A number (shape ()) or nested lists of numbers of `shape`, as float64."""
+
+    def ok(x, shape) -> bool:
+        if not shape:
+            return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+        return isinstance(x, list) and len(x) == shape[0] and all(ok(y, shape[1:]) for y in x)
+
+    if not ok(value, shape):
+        want = "a finite number" if not shape else f"{' x '.join(map(str, shape))} finite numbers"
+        raise InputError(f"{where} must be {want}, got {value!r}.")
+    return float(value) if not shape else np.asarray(value, dtype=np.float64)
