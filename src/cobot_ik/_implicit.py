@@ -15,10 +15,14 @@ numbers, `F(θ, x) = f(x, q(θ, x))`.
 Then `dq = q_θ dθ* + q_x dx`. The IK is differentiated once along x (with its θ-derivative
 inside: one mixed second-order pass) and twice along θ; the objective twice. Tangents that are
 symbolic zeros (a robot or objective not differentiated) are left out of the program.
+
+`solved` attaches these tangents to a search's answer as a `custom_jvp` (forward and reverse
+mode): the search itself is never traced for derivatives.
 """
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import jax
@@ -26,10 +30,12 @@ import jax.numpy as jnp
 import numpy as np
 from jax.custom_derivatives import SymbolicZero
 
+from . import _checks
 from ._math import tolerances
+from ._objective_args import objective_of
 from .analytic import ik_one_branch
 
-__all__ = ["Live", "float0_like", "live", "middle_tangent", "optimum_tangent"]
+__all__ = ["Live", "float0_like", "live", "middle_tangent", "optimum_tangent", "solved"]
 
 
 class Live(NamedTuple):
@@ -142,3 +148,58 @@ def middle_tangent(x: Live, theta, branch, lo, hi, bounded, ok):
     d_theta = jnp.where(ok & bounded, 0.5 * (d_lo + d_hi), 0)
     dq = jnp.where(ok[..., None], q_t[2] * d_theta[..., None] + q_x[2], 0)
     return d_theta, dq, jnp.where(ok & bounded, 0.5 * (d_hi - d_lo), 0)
+
+
+# --- the derivative, attached to the answer ------------------------------------------------------
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+def _optimum_tangent(key, tree, mask, leaves, tangents, theta, branch, lo, hi, ok):
+    x = Live(leaves, tree, mask, tangents)
+    return optimum_tangent(objective_of(key), x, theta, branch, lo, hi, ok)
+
+
+@functools.partial(jax.jit, static_argnums=(0, 1))
+def _middle_tangent(tree, mask, leaves, tangents, theta, branch, lo, hi, bounded, ok):
+    x = Live(leaves, tree, mask, tangents)
+    return middle_tangent(x, theta, branch, lo, hi, bounded, ok)
+
+
+def solved(fn, key, inputs: tuple, *args):
+    """The answer of `fn(*inputs, *args) -> (out, found)`, differentiable in `inputs` (robot,
+    poses, the objective's numbers) through `_differentiable`. The search runs on values
+    without derivatives: under `jax.grad` or `jax.jvp` a jitted call whose inputs carry no
+    tangent runs as the plain compiled call, so the search is compiled once, whether or not
+    the caller differentiates."""
+    if _checks.is_concrete(inputs):  # nothing to differentiate
+        return fn(*inputs, *args)[0]
+    out, found = fn(*jax.lax.stop_gradient(inputs), *args)
+    return _differentiable(key, out, found, *inputs)
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _differentiable(key, out, found, robot, T, dynamic):
+    """`out` (a `Solution` or a `SwivelOptimum` that the search `found`), differentiable in the
+    robot, the poses and the objective's numbers by the implicit derivative (`_implicit`):
+    `key` the objective's, or None for the middle of the widest interval."""
+    return out
+
+
+def _differentiable_jvp(key, primals, tangents):
+    out, found, robot, T, dynamic = primals
+    x = live((robot, T, dynamic), tangents[2:])
+    if not any(x.mask):
+        d = (jnp.zeros_like(out.swivel), jnp.zeros_like(out.q), jnp.zeros_like(out.value))
+    elif key is None:
+        args = (out.swivel, out.branch, found.lo, found.hi, found.bounded, out.ok)
+        d = _middle_tangent(x.tree, x.mask, x.leaves, x.tangents, *args)
+    else:
+        args = (found.swivel, found.branch, found.lo, found.hi, out.ok)
+        d = _optimum_tangent(key, x.tree, x.mask, x.leaves, x.tangents, *args)
+    d = dict(zip(("swivel", "q", "value"), d, strict=True))
+    return out, type(out)(
+        *(d.get(name, float0_like(y)) for name, y in zip(out._fields, out, strict=True))
+    )
+
+
+_differentiable.defjvp(_differentiable_jvp, symbolic_zeros=True)

@@ -35,7 +35,7 @@ import numpy as np
 from . import _checks, _implicit, _search
 from ._batch import aligned_call, map_in_chunks
 from ._math import tolerances
-from ._objective_args import join_objective, objective_of, per_pose_numbers, split_objective
+from ._objective_args import join_objective, per_pose_numbers, split_objective
 from ._srs import PI, wrap
 from .analytic import ik_one_branch
 from .closed_form import coefficients
@@ -125,18 +125,6 @@ class Solution(NamedTuple):
 
 
 # --- the implicit derivative of the optimum -----------------------------------------------------
-
-
-@functools.partial(jax.jit, static_argnums=(0, 1, 2))
-def _optimum_tangent(key, tree, mask, leaves, tangents, theta, branch, lo, hi, ok):
-    x = _implicit.Live(leaves, tree, mask, tangents)
-    return _implicit.optimum_tangent(objective_of(key), x, theta, branch, lo, hi, ok)
-
-
-@functools.partial(jax.jit, static_argnums=(0, 1))
-def _middle_tangent(tree, mask, leaves, tangents, theta, branch, lo, hi, bounded, ok):
-    x = _implicit.Live(leaves, tree, mask, tangents)
-    return _implicit.middle_tangent(x, theta, branch, lo, hi, bounded, ok)
 
 
 def _answer(robot, T, found: _search.Found):
@@ -276,49 +264,6 @@ def _widest(robot, T) -> tuple[Solution, _Widest]:
     return out, _Widest(lo, hi, bounded)
 
 
-# --- the derivative, attached to the answer -----------------------------------------------------
-
-
-def _solved(fn, key, inputs: tuple, *args):
-    """The answer of `fn(*inputs, *args) -> (out, found)`, differentiable in `inputs` (robot,
-    poses, the objective's numbers) through `_differentiable`. The search runs on values
-    without derivatives: under `jax.grad` or `jax.jvp` a jitted call whose inputs carry no
-    tangent runs as the plain compiled call, so the search is compiled once, whether or not
-    the caller differentiates."""
-    if _checks.is_concrete(inputs):  # nothing to differentiate
-        return fn(*inputs, *args)[0]
-    out, found = fn(*jax.lax.stop_gradient(inputs), *args)
-    return _differentiable(key, out, found, *inputs)
-
-
-@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
-def _differentiable(key, out, found, robot, T, dynamic):
-    """`out` (a `Solution` or a `SwivelOptimum` that the search `found`), differentiable in the
-    robot, the poses and the objective's numbers by the implicit derivative (`_implicit`):
-    `key` the objective's, or None for the middle of the widest interval (`_Widest`)."""
-    return out
-
-
-def _differentiable_jvp(key, primals, tangents):
-    out, found, robot, T, dynamic = primals
-    x = _implicit.live((robot, T, dynamic), tangents[2:])
-    if not any(x.mask):
-        d = (jnp.zeros_like(out.swivel), jnp.zeros_like(out.q), jnp.zeros_like(out.value))
-    elif key is None:
-        args = (out.swivel, out.branch, found.lo, found.hi, found.bounded, out.ok)
-        d = _middle_tangent(x.tree, x.mask, x.leaves, x.tangents, *args)
-    else:
-        args = (found.swivel, found.branch, found.lo, found.hi, out.ok)
-        d = _optimum_tangent(key, x.tree, x.mask, x.leaves, x.tangents, *args)
-    d = dict(zip(("swivel", "q", "value"), d, strict=True))
-    return out, type(out)(
-        *(d.get(name, _implicit.float0_like(y)) for name, y in zip(out._fields, out, strict=True))
-    )
-
-
-_differentiable.defjvp(_differentiable_jvp, symbolic_zeros=True)
-
-
 def solve(
     robot: Robot,
     T,
@@ -361,12 +306,12 @@ def solve(
     """
     T = _checks.pose(T, "T")
     if objective is None:
-        return _checked(_solved(lambda r, T, _: _any_jit(r, T), None, (robot, T, ())), T)
+        return _checked(_implicit.solved(lambda r, T, _: _any_jit(r, T), None, (robot, T, ())), T)
     _check_settings(grid, restarts, steps)
     per_pose_numbers(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
     dynamic, key = split_objective(objective)
     settings = (key, int(grid), int(restarts), int(steps))
-    return _checked(_solved(_solve_jit, key, (robot, T, dynamic), *settings), T)
+    return _checked(_implicit.solved(_solve_jit, key, (robot, T, dynamic), *settings), T)
 
 
 @functools.partial(jax.jit, static_argnums=(4, 5, 6, 7))
@@ -422,7 +367,7 @@ def optimize_swivel(
     per_pose_numbers(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
     dynamic, key = split_objective(objective)
     settings = (key, int(grid), int(restarts), int(steps))
-    return _checked(_solved(_optimize_jit, key, (robot, T, dynamic), branch, *settings), T)
+    return _checked(_implicit.solved(_optimize_jit, key, (robot, T, dynamic), branch, *settings), T)
 
 
 # --- the brute force ----------------------------------------------------------------------------

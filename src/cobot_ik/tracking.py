@@ -191,10 +191,11 @@ def track(
     return _track_call(None, constant, inputs, options)
 
 
-track.__doc__ = track.__doc__.format(
-    integrators="; ".join(f'"{name}" ({i.summary})' for name, i in INTEGRATORS.items()),
-    methods=" or ".join(f'"{name}" ({law.summary})' for name, law in METHODS.items()),
-)
+if track.__doc__:  # (None under python -OO)
+    track.__doc__ = track.__doc__.format(
+        integrators="; ".join(f'"{name}" ({i.summary})' for name, i in INTEGRATORS.items()),
+        methods=" or ".join(f'"{name}" ({law.summary})' for name, law in METHODS.items()),
+    )
 
 
 def _batch_shape(path_batch: tuple, q0, swivel, branch) -> tuple:

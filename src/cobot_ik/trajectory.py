@@ -25,6 +25,7 @@ optional.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from typing import ClassVar
 
 import jax
@@ -83,7 +84,8 @@ def _pose(rotation: jax.Array, position: jax.Array) -> jax.Array:
 def batchable(path) -> bool:
     """Whether `path` declares its fields' core axes (`core_ndims`, see the module doc), so
     that a batch of it can be padded and cut field by field."""
-    return dataclasses.is_dataclass(path) and isinstance(getattr(path, "core_ndims", None), dict)
+    core = getattr(path, "core_ndims", None)
+    return dataclasses.is_dataclass(path) and isinstance(core, Mapping)
 
 
 def _checked_core_ndims(path) -> dict[str, int]:
