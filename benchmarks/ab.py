@@ -122,6 +122,10 @@ def main() -> None:
         "ik_all, 10^5 poses": (lambda m, r, p: m.ik_all(r, T[:100_000], th[:100_000]), 1e5),
         "solve, 10^4 poses": (lambda m, r, p: m.solve(r, T[:10_000]), 1e4),
         "solve(None), 10^4 poses": (lambda m, r, p: m.solve(r, T[:10_000], None), 1e4),
+        "solve, one pose": (lambda m, r, p: m.solve(r, T[0]), 1),
+        "solve(None), one pose": (lambda m, r, p: m.solve(r, T[0], None), 1),
+        "solve, 100 poses": (lambda m, r, p: m.solve(r, T[:100]), 100),
+        "optimize_swivel, 1,000 poses": (lambda m, r, p: m.optimize_swivel(r, T[:1000]), 1e3),
         "track, 1,000 paths x 3,001 steps": (lambda m, r, p: m.track(m.PAPER_ARM, p), 3.001e6),
     }
     rows = [

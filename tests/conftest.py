@@ -16,6 +16,36 @@ from helpers import make_random_robot  # noqa: E402
 ROBOTS = {"paper": ck.PAPER_ARM, "iiwa14": ck.IIWA14, "random": make_random_robot()}
 
 
+CACHE_BYTES = 4 << 30
+"""The compilation cache's bound (JAX evicts the least recently used entries above it; a run
+of the suite writes some 300 MB)."""
+
+
+def pytest_configure(config):
+    """One persistent compilation cache (JAX's) for every process of the run: the xdist workers,
+    the CLI's subprocesses and the notebooks' kernels. Most of the suite's time is XLA
+    compiling, and the same programs are compiled by both workers, by the subprocesses, and
+    again after `_bounded_code_mappings` drops the compiled programs: each is now compiled
+    once a run.
+
+    It is pytest's cache folder `.pytest_cache/d/xla-cache` (entries are keyed by the program,
+    so a change of the code only adds entries), bounded to `CACHE_BYTES`: with a bound, JAX
+    locks the folder (`filelock`), so that no process reads an entry another is still writing.
+    A `JAX_COMPILATION_CACHE_DIR` set in the environment is used instead, as it is set."""
+    cache = getattr(config, "cache", None)  # None with -p no:cacheprovider
+    if "JAX_COMPILATION_CACHE_DIR" not in os.environ and cache is not None:
+        os.environ["JAX_COMPILATION_CACHE_DIR"] = str(cache.mkdir("xla-cache"))
+        os.environ["JAX_COMPILATION_CACHE_MAX_SIZE"] = str(CACHE_BYTES)
+        os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.5"
+    for name, kind in (
+        ("jax_compilation_cache_dir", str),
+        ("jax_compilation_cache_max_size", int),
+        ("jax_persistent_cache_min_compile_time_secs", float),
+    ):
+        if name.upper() in os.environ:
+            jax.config.update(name, kind(os.environ[name.upper()]))
+
+
 @pytest.fixture(params=list(ROBOTS), ids=list(ROBOTS))
 def robot(request) -> ck.Robot:
     return ROBOTS[request.param]

@@ -102,28 +102,33 @@ def regular_configurations(robot, n, seed):
     return q[keep][:n]
 
 
+@jax.jit
+def _ik_on_se3(robot, xi, swivel, T0, branch):
+    return ck.ik(robot, tangent_pose(T0)(xi), swivel, branch).q
+
+
+@jax.jit
+def _ik_in_entries(robot, T, swivel, branch):
+    # Off SE(3) the map is still smooth; under jit the perturbed, not quite orthonormal, T is
+    # flagged in `status` rather than refused.
+    return ck.ik(robot, T, swivel, branch).q
+
+
 def test_gradients_match_finite_differences_at_regular_points(robot):
     from jax.test_util import check_grads
 
-    @jax.jit
-    def on_se3(xi, swivel, T0, branch):
-        return ck.ik(robot, tangent_pose(T0)(xi), swivel, branch).q
-
-    @jax.jit
-    def in_entries(T, swivel, branch):
-        # Off SE(3) the map is still smooth; under jit the perturbed, not quite orthonormal,
-        # T is flagged in `status` rather than refused.
-        return ck.ik(robot, T, swivel, branch).q
-
+    # The robot is an argument (not differentiated), under one name: the three robots share
+    # the compiled derivatives.
+    shared = robot.replace(name="checked")
     q = regular_configurations(robot, 3, seed=15)
     assert len(q) == 3
     for qi in q:
         T0 = jnp.asarray(ck.fk(robot, qi))
         swivel = ck.swivel_of(robot, qi)
         branch = ck.branch_of(robot, qi)
-        f = functools.partial(on_se3, T0=T0, branch=branch)
+        f = functools.partial(_ik_on_se3, shared, T0=T0, branch=branch)
         check_grads(f, (jnp.zeros(6), swivel), order=1, modes=("fwd", "rev"), eps=1e-6)
-        g = functools.partial(in_entries, branch=branch)
+        g = functools.partial(_ik_in_entries, shared, branch=branch)
         check_grads(g, (T0, swivel), order=1, modes=("fwd", "rev"), eps=1e-6)
 
 

@@ -75,6 +75,35 @@ def test_one_compilation_and_fixed_chunk_shapes():
     assert fn._cache_size() == 1
 
 
+def test_bucket_lengths_are_few_aligned_and_waste_at_most_a_quarter():
+    from cobot_ik import _batch
+
+    n = np.arange(0, 3 * _batch.BUCKETED)
+    m = np.array([_batch.bucket_length(int(k)) for k in n])
+    assert np.all(m >= n) and np.all(m % _batch.LANES == 0) and np.all(np.diff(m) >= 0)
+    assert set(m[: _batch.LANES + 1]) == {_batch.LANES}  # an empty batch too
+    middle = (n > 4 * _batch.LANES) & (n <= _batch.BUCKETED)
+    assert np.all(m[middle] <= np.where(n[middle] > 8 * _batch.LANES, 1.125, 1.25) * n[middle])
+    above = n > _batch.BUCKETED
+    assert np.all(m[above] - n[above] < _batch.LANES)  # lane-aligned only
+    assert len(set(m[1 : _batch.BUCKETED + 1])) <= 3 + 4 + 8 * 5  # 16, 32, 64; 80-128; 8 an octave
+
+
+def test_solve_compiles_one_search_for_batches_of_one_to_sixteen_poses():
+    from cobot_ik import swivel
+
+    T = _poses(16, seed=4)
+    jax.clear_caches()  # (counts this test's programs only)
+    whole = ck.solve(ROBOT, T)
+    parts = [ck.solve(ROBOT, x) for x in (T[:1], T[1:4], T[4:].reshape(3, 4, 4, 4))]
+    empty = ck.solve(ROBOT, T[:0])
+    assert swivel._solve_jit._cache_size() == 1
+    for part, index in zip(parts, (slice(0, 1), slice(1, 4), slice(4, None)), strict=True):
+        got = jax.tree.map(lambda x: np.asarray(x).reshape(-1), part)
+        _assert_same(got, jax.tree.map(lambda x, i=index: np.asarray(x)[i].reshape(-1), whole))
+    assert empty.q.shape == (0, 7) and empty.ok.shape == (0,) and empty.q.dtype == np.float64
+
+
 def test_padding_repeats_the_last_element_and_is_dropped():
     seen = []
 

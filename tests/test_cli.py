@@ -3,7 +3,8 @@
 Every subprocess pays the JAX import (about a second), and the runs that solve pay their
 compilation (`solve`'s search: about half a minute). So all runs are started at once by the
 module fixture `runs`, a few at a time in a thread pool, longest first, and each test waits
-for its own; they share a JAX compilation cache in the temporary directory.
+for its own; they share the run's JAX compilation cache (conftest.py), or one in the
+temporary directory.
 """
 
 import concurrent.futures
@@ -258,7 +259,8 @@ def runs(work):
     """Every command of GOOD and BAD, started at once (3 at a time): name -> Future of its
     CompletedProcess."""
     d, _ = work
-    env = dict(os.environ, JAX_COMPILATION_CACHE_DIR=str(d / "jax-cache"))
+    env = dict(os.environ)  # (with the run's compilation cache, see conftest.py)
+    env.setdefault("JAX_COMPILATION_CACHE_DIR", str(d / "jax-cache"))
     jobs = [(name, args) for name, args in GOOD.items()] + [(b[0], b[1]) for b in BAD]
     with concurrent.futures.ThreadPoolExecutor(max_workers=3) as pool:
         futures = {name: pool.submit(_run, args, d, env) for name, args in jobs}

@@ -45,6 +45,7 @@ CPU devices, outside any trace (under `jit` the computation is one program, as b
 from __future__ import annotations
 
 import concurrent.futures
+import functools
 import math
 import os
 import threading
@@ -70,13 +71,16 @@ def aligned_length(n: int) -> int:
 
 def flatten_pad(x, batch: tuple, core_ndim: int, m: int, keep_unbatched: bool = False):
     """`x` (batch axes broadcastable to `batch`, then `core_ndim` core axes) as `(m, *core)`:
-    broadcast, flattened, and padded by repeating the last element. With `keep_unbatched`, an
-    `x` without batch axes is returned as it is (it broadcasts)."""
+    broadcast, flattened, and padded by repeating the last element (an empty batch: with
+    zeros). With `keep_unbatched`, an `x` without batch axes is returned as it is (it
+    broadcasts)."""
     x = jnp.asarray(x)
     if keep_unbatched and x.ndim == core_ndim:
         return x
     core = x.shape[x.ndim - core_ndim :]
     n = math.prod(batch)
+    if n == 0:
+        return jnp.zeros((m, *core), x.dtype)
     x = jnp.broadcast_to(x, (*batch, *core)).reshape((n, *core))
     if m == n:
         return x
@@ -88,18 +92,56 @@ def unflatten(x, batch: tuple):
     return x[: math.prod(batch)].reshape((*batch, *x.shape[1:]))
 
 
-def aligned_call(fn: Callable, args: tuple, core_ndims: tuple[int, ...]):
+BUCKETED = 4096
+"""Batches of at most this many elements are padded to a bucket length (`bucket_length`)."""
+
+
+def bucket_length(n: int) -> int:
+    """The length a batch of `n` is padded to by `aligned_call(..., bucket=True)`: 16, 32 or
+    64 up to 64 (an empty batch too); 80, 96, 112 or 128 up to 128; then eight lengths an
+    octave (144, 160, ..., 256, 288, ...: at most 12.5% padding) up to `BUCKETED`; above,
+    `aligned_length(n)`.
+
+    The search behind `solve` and `optimize_swivel` compiles for 10-20 s per batch length,
+    and runs for a few microseconds a pose: batches of 1 to 16 poses share one program, and
+    any batch up to `BUCKETED` one of 46 more."""
+    if n <= 4 * LANES:
+        return max(LANES, 1 << (n - 1).bit_length())
+    if n > BUCKETED:
+        return aligned_length(n)
+    step = max(LANES, 1 << ((n - 1).bit_length() - 4))  # n in (2^k, 2^(k+1)]: 2^(k-3)
+    return -(-n // step) * step
+
+
+def aligned_call(fn: Callable, args: tuple, core_ndims: tuple[int, ...], bucket: bool = False):
     """`fn(*args)` on the broadcast batch of `args` flattened and padded to a multiple of
     `LANES` (see the module doc); arguments as for `map_in_chunks`. Without batch axes (one
-    pose) it is the plain `fn(*args)`: padding would double the latency of a single call."""
+    pose) it is the plain `fn(*args)`: padding would double the latency of a single `ik` (and
+    add 45% to a single `solve`).
+
+    With `bucket`, a batch (an empty one too) is padded to `bucket_length` instead: for a
+    jitted `fn` that compiles slowly and runs fast, fewer lengths are compiled."""
     batch = jnp.broadcast_shapes(
         *(a.shape[: a.ndim - k] for a, k in zip(args, core_ndims, strict=True))
     )
     if batch == ():
         return fn(*args)
-    m = aligned_length(math.prod(batch))
-    flat = [flatten_pad(a, batch, k, m) for a, k in zip(args, core_ndims, strict=True)]
-    return jax.tree.map(lambda o: unflatten(o, batch), fn(*flat))
+    n = math.prod(batch)
+    m = bucket_length(n) if bucket else aligned_length(n)
+    return _unflatten_all(fn(*_flatten_all(tuple(args), tuple(core_ndims), batch, m)), batch)
+
+
+@functools.partial(jax.jit, static_argnums=(1, 2, 3))
+def _flatten_all(args: tuple, core_ndims: tuple, batch: tuple, m: int) -> list:
+    """`flatten_pad` of every argument, in one dispatch (a call outside `jit` would otherwise
+    pay some 20 small ones, about 1 ms: more than a one-pose `solve`)."""
+    return [flatten_pad(a, batch, k, m) for a, k in zip(args, core_ndims, strict=True)]
+
+
+@functools.partial(jax.jit, static_argnums=1)
+def _unflatten_all(out, batch: tuple):
+    """`unflatten` of every leaf of `out`, in one dispatch."""
+    return jax.tree.map(lambda o: unflatten(o, batch), out)
 
 
 def map_in_chunks(fn: Callable, args: tuple, core_ndims: tuple[int, ...], chunk: int | None = None):

@@ -182,19 +182,24 @@ def _found(robot, T, dynamic, key, branch, grid, restarts, steps) -> _search.Fou
     return _search.search(fixed[0], fixed[1], objective, branch, grid, restarts, steps, per_pose)
 
 
-def _unfolded(robot: Robot) -> Robot:
-    """`robot`, hidden from XLA's constant folding: under an outer `jit` that closes over a
-    concrete robot, folding its numbers into the expressions changed their rounding, which
-    moved the search's stopping point (an accepted Newton trial must lower F, which rounding
-    decides within about 1e-9 rad of the optimum), so the result depended on how the call was
-    wrapped (a `sharded` call differed from the plain one by 1.4e-9 rad)."""
-    return jax.lax.optimization_barrier(robot)
+def _unfolded(*inputs):
+    """`inputs` (the robot, the poses, ...), hidden from XLA's optimiser: under an outer `jit`
+    that closes over a concrete robot, folding its numbers into the expressions changed their
+    rounding, which moved the search's stopping point (an accepted Newton trial must lower F,
+    which rounding decides within about 1e-9 rad of the optimum), so the result depended on how
+    the call was wrapped (a `sharded` call differed from the plain one by 1.4e-9 rad). The
+    same holds for the poses and branches, whose padding (`_bucketed`) an outer `jit` would
+    fuse into the search: behind the barrier the search is the program of a plain call."""
+    return jax.lax.optimization_barrier(inputs)
 
 
-def _aligned(fn, T, objective, *extra):
-    """`fn(T, objective, *extra)` on T's batch flattened and padded to whole vector loops
-    (`_batch.aligned_call`), the objective's per-pose numbers and the `extra` per-pose arrays
-    (scalars per pose) with it: a pose then gets the same bits in a batch of any length."""
+def _bucketed(fn, T, objective, *extra):
+    """`fn(T, objective, *extra)` with T's batch flattened and padded to a bucket length
+    (`_batch.bucket_length`), the objective's per-pose numbers and the `extra` per-pose arrays
+    (scalars per pose) with it, and the answer cut back to T's batch shape. Outside the jitted
+    search: every batch of 1 to 16 poses runs the same compiled program, and a pose gets the
+    same bits in a batch of any length (whole vector loops, see `_batch`). One unbatched pose
+    is solved as it is, for latency."""
     per_pose = () if objective is None else per_pose_numbers(objective, T.shape[:-2])
     leaves, rebuild = per_pose if per_pose else ((), None)
 
@@ -203,7 +208,7 @@ def _aligned(fn, T, objective, *extra):
         return fn(T, obj, *rest[: len(extra)])
 
     cores = (2,) + (0,) * len(extra) + (1,) * len(leaves)
-    return aligned_call(run, (T, *extra, *leaves), cores)
+    return aligned_call(run, (T, *extra, *leaves), cores, bucket=True)
 
 
 class _Interval(NamedTuple):
@@ -225,25 +230,22 @@ class _Widest(NamedTuple):
 
 @functools.partial(jax.jit, static_argnums=(3, 4, 5, 6))
 def _solve_jit(robot, T, dynamic, key, grid, restarts, steps) -> tuple[Solution, _Interval]:
-    robot = _unfolded(robot.astype(T.dtype))
+    robot, T, dynamic = _unfolded(robot.astype(T.dtype), T, dynamic)
 
-    def run(T, objective):
-        dynamic = split_objective(objective)[0]
-        found = _found(robot, T, dynamic, key, None, grid, restarts, steps)
-        theta, sol = _answer(robot, T, found)
-        ok = found.feasible & sol.ok
-        status = sol.status | jnp.where(ok, 0, int(Status.NO_FEASIBLE_SOLUTION))
-        value = objective(robot, sol.q)
-        out = Solution(sol.q, ok, status.astype(jnp.int32), wrap(theta), found.branch, value)
-        return out, _Interval(found.swivel, found.branch, found.lo, found.hi)
-
-    return _aligned(run, T, join_objective(dynamic, key))
+    objective = join_objective(dynamic, key)
+    found = _found(robot, T, dynamic, key, None, grid, restarts, steps)
+    theta, sol = _answer(robot, T, found)
+    ok = found.feasible & sol.ok
+    status = sol.status | jnp.where(ok, 0, int(Status.NO_FEASIBLE_SOLUTION))
+    value = objective(robot, sol.q)
+    out = Solution(sol.q, ok, status.astype(jnp.int32), wrap(theta), found.branch, value)
+    return out, _Interval(found.swivel, found.branch, found.lo, found.hi)
 
 
 @jax.jit
 def _any_jit(robot, T) -> tuple[Solution, _Widest]:
     """The middle of the widest feasible interval over the eight branches."""
-    robot = _unfolded(robot.astype(T.dtype))
+    robot, T = _unfolded(robot.astype(T.dtype), T)
     return map_in_chunks(lambda T: _widest(robot, T), (T,), (2,), chunk=WIDEST_CHUNK)
 
 
@@ -306,28 +308,33 @@ def solve(
     """
     T = _checks.pose(T, "T")
     if objective is None:
-        return _checked(_implicit.solved(lambda r, T, _: _any_jit(r, T), None, (robot, T, ())), T)
+
+        def widest(T, _):
+            return _implicit.solved(lambda r, T, _: _any_jit(r, T), None, (robot, T, ()))
+
+        return _checked(_bucketed(widest, T, None), T)
     _check_settings(grid, restarts, steps)
-    per_pose_numbers(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
-    dynamic, key = split_objective(objective)
+    key = split_objective(objective)[1]
     settings = (key, int(grid), int(restarts), int(steps))
-    return _checked(_implicit.solved(_solve_jit, key, (robot, T, dynamic), *settings), T)
+
+    def best(T, objective):
+        inputs = (robot, T, split_objective(objective)[0])
+        return _implicit.solved(_solve_jit, key, inputs, *settings)
+
+    return _checked(_bucketed(best, T, objective), T)
 
 
 @functools.partial(jax.jit, static_argnums=(4, 5, 6, 7))
 def _optimize_jit(robot, T, dynamic, branch, key, grid, restarts, steps):
-    robot = _unfolded(robot.astype(T.dtype))
+    robot, T, dynamic, branch = _unfolded(robot.astype(T.dtype), T, dynamic, branch)
 
-    def run(T, objective, branch):
-        dynamic = split_objective(objective)[0]
-        found = _found(robot, T, dynamic, key, branch, grid, restarts, steps)
-        theta, sol = _answer(robot, T, found)
-        ok = found.feasible & sol.ok
-        value = objective(robot, sol.q)
-        out = SwivelOptimum(wrap(theta), sol.q, value, ok, sol.status)
-        return out, _Interval(found.swivel, found.branch, found.lo, found.hi)
-
-    return _aligned(run, T, join_objective(dynamic, key), branch)
+    objective = join_objective(dynamic, key)
+    found = _found(robot, T, dynamic, key, branch, grid, restarts, steps)
+    theta, sol = _answer(robot, T, found)
+    ok = found.feasible & sol.ok
+    value = objective(robot, sol.q)
+    out = SwivelOptimum(wrap(theta), sol.q, value, ok, sol.status)
+    return out, _Interval(found.swivel, found.branch, found.lo, found.hi)
 
 
 def optimize_swivel(
@@ -364,10 +371,14 @@ def optimize_swivel(
     _check_settings(grid, restarts, steps)
     branch = jnp.broadcast_to(branch, jnp.broadcast_shapes(branch.shape, T.shape[:-2]))
     T = jnp.broadcast_to(T, (*branch.shape, 4, 4))
-    per_pose_numbers(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
-    dynamic, key = split_objective(objective)
+    key = split_objective(objective)[1]
     settings = (key, int(grid), int(restarts), int(steps))
-    return _checked(_implicit.solved(_optimize_jit, key, (robot, T, dynamic), branch, *settings), T)
+
+    def best(T, objective, branch):
+        inputs = (robot, T, split_objective(objective)[0])
+        return _implicit.solved(_optimize_jit, key, inputs, branch, *settings)
+
+    return _checked(_bucketed(best, T, objective, branch), T)
 
 
 # --- the brute force ----------------------------------------------------------------------------
@@ -380,7 +391,7 @@ def _grid(robot, T, branch, n, dynamic, key):
     if per_pose:  # numbers per pose meet the configurations of their pose's grid
         leaves, rebuild = per_pose
         objective = rebuild([x[..., None, :] for x in leaves])
-    robot = _unfolded(robot.astype(T.dtype))
+    (robot,) = _unfolded(robot.astype(T.dtype))
     ring = jnp.linspace(-PI, PI, n, endpoint=False, dtype=T.dtype)
     sol = ik_one_branch(robot, T[..., None, :, :], ring, branch[..., None])
     return SwivelGrid(ring, objective(robot, sol.q), sol.q, sol.ok)
