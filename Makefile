@@ -26,9 +26,10 @@ lint: $(VENV)/.installed-dev
 	$(BIN)/ruff format --check .
 
 # Two workers: most of the suite's time is XLA compilation, which runs on one core. Whole files
-# go to one worker (--dist loadfile), so module fixtures are computed once.
+# go to one worker (--dist loadfile), so module fixtures are computed once, the longest files
+# first (--no-loadscope-reorder keeps the order of tests/conftest.py).
 test: lint
-	$(BIN)/python -m pytest -n 2 --dist loadfile
+	$(BIN)/python -m pytest -n 2 --dist loadfile --no-loadscope-reorder
 
 # The benchmark suite: writes benchmarks/results.json, results.md and throughput.png (about
 # 25 minutes on 2 cores; `$(BIN)/python benchmarks/run.py --quick` is a smoke run).

@@ -46,6 +46,35 @@ def pytest_configure(config):
             jax.config.update(name, kind(os.environ[name.upper()]))
 
 
+SECONDS = {
+    "test_swivel.py": 450,
+    "test_tracking.py": 280,
+    "test_notebooks.py": 230,
+    "test_analytic.py": 220,
+    "test_sharding.py": 200,
+    "test_closed_form.py": 100,
+    "test_cli.py": 90,
+    "test_objectives.py": 80,
+    "test_kinematics.py": 70,
+    "test_trajectory.py": 50,
+    "test_batching.py": 40,
+}
+"""About how long each test file takes on one of two workers (2026-12-18): the heaviest run
+first (see `pytest_collection_modifyitems`). Only the order matters; files not named here
+come last."""
+
+
+def pytest_collection_modifyitems(config, items):
+    """The files in decreasing order of `SECONDS`, tests within a file in their order. With
+    `--dist loadfile --no-loadscope-reorder` (make test), xdist hands whole files to the workers
+    in this order, as each becomes free: the longest first, which balances the two workers
+    (in name order, test_swivel.py, a quarter of the suite, started last)."""
+    order = {}
+    for item in items:
+        order.setdefault(item.path.name, len(order))
+    items.sort(key=lambda item: (-SECONDS.get(item.path.name, 0), order[item.path.name]))
+
+
 @pytest.fixture(params=list(ROBOTS), ids=list(ROBOTS))
 def robot(request) -> ck.Robot:
     return ROBOTS[request.param]
