@@ -104,6 +104,19 @@ def test_solve_compiles_one_search_for_batches_of_one_to_sixteen_poses():
     assert empty.q.shape == (0, 7) and empty.ok.shape == (0,) and empty.q.dtype == np.float64
 
 
+def test_track_compiles_one_program_for_batches_of_one_to_sixteen_paths():
+    from cobot_ik import tracking
+
+    paths = ck.paper.curvilinear(ROBOT).perturbed(16).path
+    jax.clear_caches()  # (counts this test's programs only)
+    whole = ck.track(ROBOT, paths, steps=11)[1:]
+    part = ck.track(ROBOT, jax.tree.map(lambda x: x[3:8], paths), steps=11)[1:]
+    one = ck.track(ROBOT, jax.tree.map(lambda x: x[15:], paths), steps=11)[1:]
+    assert tracking._track_call._cache_size() == 1
+    _assert_same(jax.tree.map(np.asarray, part), jax.tree.map(lambda x: np.asarray(x)[3:8], whole))
+    _assert_same(jax.tree.map(np.asarray, one), jax.tree.map(lambda x: np.asarray(x)[15:], whole))
+
+
 def test_padding_repeats_the_last_element_and_is_dropped():
     seen = []
 

@@ -87,6 +87,12 @@ def flatten_pad(x, batch: tuple, core_ndim: int, m: int, keep_unbatched: bool = 
     return jnp.concatenate([x, jnp.broadcast_to(x[-1:], (m - n, *core))])
 
 
+def cut_rows(x, core_ndim: int, start: int, stop: int):
+    """Rows `start:stop` of a flattened batch `x` with `core_ndim` core axes; an `x` without
+    batch axes stays whole (it broadcasts)."""
+    return x[start:stop] if jnp.ndim(x) > core_ndim else x
+
+
 def unflatten(x, batch: tuple):
     """Inverse of `flatten_pad` on an output `(m, ...)`: `(*batch, ...)`."""
     return x[: math.prod(batch)].reshape((*batch, *x.shape[1:]))
@@ -96,19 +102,19 @@ BUCKETED = 4096
 """Batches of at most this many elements are padded to a bucket length (`bucket_length`)."""
 
 
-def bucket_length(n: int) -> int:
+def bucket_length(n: int, largest: int = BUCKETED) -> int:
     """The length a batch of `n` is padded to by `aligned_call(..., bucket=True)`: 16, 32 or
     64 up to 64 (an empty batch too); 80, 96, 112 or 128 up to 128; then eight lengths an
     octave (144, 160, ..., 256, 288, ...: at most 12.5% padding) up to `BUCKETED`; above,
-    `aligned_length(n)`.
+    `aligned_length(n)`. Above `largest` (at most `BUCKETED`) too.
 
     The search behind `solve` and `optimize_swivel` compiles for 10-20 s per batch length,
     and runs for a few microseconds a pose: batches of 1 to 16 poses share one program, and
     any batch up to `BUCKETED` one of 46 more."""
+    if n > min(largest, BUCKETED):
+        return aligned_length(n)
     if n <= 4 * LANES:
         return max(LANES, 1 << (n - 1).bit_length())
-    if n > BUCKETED:
-        return aligned_length(n)
     step = max(LANES, 1 << ((n - 1).bit_length() - 4))  # n in (2^k, 2^(k+1)]: 2^(k-3)
     return -(-n // step) * step
 

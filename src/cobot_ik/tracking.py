@@ -30,7 +30,16 @@ import numpy as np
 
 from . import _checks
 from . import _vec as v
-from ._batch import aligned_length, flatten_pad, map_parts, parts, signature, unflatten
+from ._batch import (
+    aligned_length,
+    bucket_length,
+    cut_rows,
+    flatten_pad,
+    map_parts,
+    parts,
+    signature,
+    unflatten,
+)
 from ._dls import METHODS, Gains, JointLimitAvoidance, ManipulabilityIncrease
 from .analytic import ik
 from .integrators import INTEGRATORS
@@ -184,9 +193,9 @@ def track(
     constant = _Constant(robot)
     batch = _batch_shape(T_start.shape[:-2], q0, swivel, branch)
     # (The full-Jacobian baseline's batched 6x6 solves round differently in parts: not split.)
-    if method == "decoupled" and _aligned(robot, path, batch):
+    if method == "decoupled" and _aligned(robot, path, batch) and _checks.is_concrete(inputs):
         k = parts(math.prod(batch), jax.tree.leaves((robot, inputs)))
-        if k > 1:
+        if k > 1 or math.prod(batch) <= BUCKETED:
             return _track_parts(constant, inputs, options, batch, k)
     return _track_call(None, constant, inputs, options)
 
@@ -221,21 +230,31 @@ def _padded(path, q0, swivel, branch, batch: tuple, m: int) -> tuple:
     return pad_paths(path, batch, m), q0, pad(swivel, core_ndim=0), pad(branch, core_ndim=0)
 
 
+BUCKETED = 64
+"""Parts of at most this many paths are padded to 16, 32 or 64 (`_batch.bucket_length`), so
+that small batches share compiled programs (a `track` compiles for 4-25 s); larger parts only
+to whole vector loops, where padding would cost time on every call."""
+
+
 def _track_parts(constant, inputs, options, batch: tuple, k: int) -> TrackResult:
     """`_track_call` on the batch cut into `k` lane-aligned parts of the same length (the
-    last padded by repeating the last path), run at once on the CPU cores (`_batch`); the
-    same numbers as the whole batch in one call."""
+    last padded by repeating the last path), run at once on the CPU cores (`_batch`) when
+    `k > 1`; the same numbers as the whole batch in one call (padded inside it)."""
     path, q0, swivel, branch, gain, eps0, w0 = inputs
-    rows = aligned_length(-(-math.prod(batch) // k))
+    rows = bucket_length(-(-math.prod(batch) // k), largest=BUCKETED)
     path, q0, swivel, branch = _padded(path, q0, swivel, branch, batch, rows * k)
 
     def part(i: int) -> tuple:
-        cut = lambda x, core: x[i * rows : (i + 1) * rows] if jnp.ndim(x) > core else x  # noqa: E731
-        starts = (None if q0 is None else cut(q0, 1), cut(swivel, 0), cut(branch, 0))
-        part_path = cut_paths(path, i * rows, (i + 1) * rows)
-        return (None, constant, (part_path, *starts, gain, eps0, w0), options)
+        start, stop = i * rows, (i + 1) * rows
+        starts = [
+            None if x is None else cut_rows(x, c, start, stop)
+            for x, c in ((q0, 1), (swivel, 0), (branch, 0))
+        ]
+        return (None, constant, (cut_paths(path, start, stop), *starts, gain, eps0, w0), options)
 
     args = [part(i) for i in range(k)]
+    if k == 1:
+        return _join([_track_call(*args[0])], batch)
     key = (constant, options, signature(args[0][2]))
     return _join(map_parts(_track_call, args, key), batch)
 

@@ -36,7 +36,7 @@ import numpy as np
 from . import _checks, _math
 from . import _spline as spline
 from . import _vec as v
-from ._batch import flatten_pad
+from ._batch import cut_rows, flatten_pad
 from .rotations import euler_zyz_frame_rate
 
 __all__ = ["ArcPath", "LinePath", "Path", "SampledPath", "motion_law"]
@@ -116,9 +116,12 @@ def pad_paths(path, batch: tuple, m: int):
 def cut_paths(path, start: int, stop: int):
     """Paths `start:stop` of a flattened, padded batch (`pad_paths`); fields without batch axes
     stay whole."""
-    cut = lambda x, core: x[start:stop] if jnp.ndim(x) > core else x  # noqa: E731
     return dataclasses.replace(
-        path, **{f: cut(getattr(path, f), k) for f, k in _checked_core_ndims(path).items()}
+        path,
+        **{
+            f: cut_rows(getattr(path, f), k, start, stop)
+            for f, k in _checked_core_ndims(path).items()
+        },
     )
 
 
