@@ -75,9 +75,15 @@ def pytest_collection_modifyitems(config, items):
     items.sort(key=lambda item: (-SECONDS.get(item.path.name, 0), order[item.path.name]))
 
 
+SHARED = {key: robot.replace(name="robot") for key, robot in ROBOTS.items()}
+"""The robots of the fixture, under one name: `name` is static in jitted functions, so robots
+of different names compile every program anew; under one name the three robots share them
+(their numbers are traced arguments, as a user's are)."""
+
+
 @pytest.fixture(params=list(ROBOTS), ids=list(ROBOTS))
 def robot(request) -> ck.Robot:
-    return ROBOTS[request.param]
+    return SHARED[request.param]
 
 
 @pytest.fixture(autouse=True)

@@ -117,18 +117,17 @@ def _ik_in_entries(robot, T, swivel, branch):
 def test_gradients_match_finite_differences_at_regular_points(robot):
     from jax.test_util import check_grads
 
-    # The robot is an argument (not differentiated), under one name: the three robots share
-    # the compiled derivatives.
-    shared = robot.replace(name="checked")
+    # The robot is an argument (not differentiated), and the fixture's three robots have one
+    # name (conftest.py): they share the compiled derivatives.
     q = regular_configurations(robot, 3, seed=15)
     assert len(q) == 3
     for qi in q:
         T0 = jnp.asarray(ck.fk(robot, qi))
         swivel = ck.swivel_of(robot, qi)
         branch = ck.branch_of(robot, qi)
-        f = functools.partial(_ik_on_se3, shared, T0=T0, branch=branch)
+        f = functools.partial(_ik_on_se3, robot, T0=T0, branch=branch)
         check_grads(f, (jnp.zeros(6), swivel), order=1, modes=("fwd", "rev"), eps=1e-6)
-        g = functools.partial(_ik_in_entries, shared, branch=branch)
+        g = functools.partial(_ik_in_entries, robot, branch=branch)
         check_grads(g, (T0, swivel), order=1, modes=("fwd", "rev"), eps=1e-6)
 
 
@@ -147,7 +146,7 @@ def test_unreachable_poses_are_flagged_and_finite(robot):
     assert not np.any(sol.ok) and not np.any(sols.ok)
     assert np.all(np.asarray(sol.status) & Status.UNREACHABLE_FAR)
     assert np.all(np.isfinite(sol.q)) and np.all(np.isfinite(sols.q))
-    if robot.name != "paper":
+    if not np.array_equal(robot.d3, ck.PAPER_ARM.d3):  # (the paper's arm only)
         return
     # Stretched towards the target: the wrist centre lies on the shoulder-target line at d3 + d5.
     shoulder = np.array([0, 0, robot.d1])
