@@ -15,7 +15,6 @@ rates by autodiff) against `LinePath` on the same 1,000 lines.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 import pathlib
 import statistics
@@ -24,12 +23,10 @@ import sys
 import tarfile
 import tempfile
 import time
-from typing import ClassVar
 
 import jax
 
 jax.config.update("jax_enable_x64", True)
-import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import cobot_ik as ck  # noqa: E402
@@ -37,6 +34,9 @@ from cobot_ik import paper  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
 from common import machine  # noqa: E402
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
+from helpers import UserLine  # noqa: E402  (the test's user path class)
 
 
 def reference_package(rev: str):
@@ -52,27 +52,6 @@ def reference_package(rev: str):
     import cobot_ik_ref
 
     return cobot_ik_ref
-
-
-@jax.tree_util.register_dataclass
-@dataclasses.dataclass(frozen=True)
-class UserLine:
-    """A user's path class: a line at a fixed orientation, timed by eq. 20 (the protocol of
-    `cobot_ik.trajectory`; no `frame_rate`, so the tracker differentiates `pose`)."""
-
-    p_start: jax.Array
-    p_end: jax.Array
-    euler: jax.Array
-    duration: jax.Array
-    core_ndims: ClassVar[dict[str, int]] = {"p_start": 1, "p_end": 1, "euler": 1, "duration": 0}
-
-    def pose(self, t):
-        s, _ = ck.motion_law(t, self.duration)
-        p = self.p_start + s[..., None] * (self.p_end - self.p_start)
-        rot = jnp.broadcast_to(ck.euler_zyz(self.euler), (*p.shape[:-1], 3, 3))
-        top = jnp.concatenate([rot, p[..., :, None]], axis=-1)
-        bottom = jnp.broadcast_to(jnp.array([0.0, 0.0, 0.0, 1.0], p.dtype), (*p.shape[:-1], 1, 4))
-        return jnp.concatenate([top, bottom], axis=-2)
 
 
 def lines(mod, n: int):

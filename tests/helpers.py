@@ -1,5 +1,10 @@
-"""Test helpers: random rotations, transforms, robots and configurations."""
+"""Test helpers: random rotations, transforms, robots and configurations; a user's path class."""
 
+import dataclasses
+from typing import ClassVar
+
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 import cobot_ik as ck
@@ -54,3 +59,25 @@ def angle_error(a, b) -> np.ndarray:
     """|a - b| modulo 2π, elementwise."""
     d = np.asarray(a, np.float64) - np.asarray(b, np.float64)
     return np.abs((d + np.pi) % (2 * np.pi) - np.pi)
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class UserLine:
+    """A user's own path class, outside the package and from public names only: a straight
+    line at a fixed orientation timed by eq. 20, following the path protocol (`pose`,
+    `duration`, `core_ndims`; no `frame_rate`, so the tracker differentiates `pose`)."""
+
+    p_start: jax.Array
+    p_end: jax.Array
+    euler: jax.Array
+    duration: jax.Array
+    core_ndims: ClassVar[dict[str, int]] = {"p_start": 1, "p_end": 1, "euler": 1, "duration": 0}
+
+    def pose(self, t):
+        s, _ = ck.motion_law(t, self.duration)
+        p = self.p_start + s[..., None] * (self.p_end - self.p_start)
+        rot = jnp.broadcast_to(ck.euler_zyz(self.euler), (*p.shape[:-1], 3, 3))
+        top = jnp.concatenate([rot, p[..., :, None]], axis=-1)
+        bottom = jnp.broadcast_to(jnp.array([0.0, 0.0, 0.0, 1.0], p.dtype), (*p.shape[:-1], 1, 4))
+        return jnp.concatenate([top, bottom], axis=-2)

@@ -4,12 +4,8 @@ Each notebook is executed in a fresh kernel with `COBOT_IK_NOTEBOOK_SMALL=1` (sm
 any cell error fails the test (nbclient raises `CellExecutionError`), and so do the notebooks'
 own asserts. The notebook files are not written back.
 
-Compiling the solvers dominates the run time even at small size (2 to 2.5 minutes on 2 cores), so
-the kernel gets JAX's persistent compilation cache, kept in pytest's cache folder
-(`.pytest_cache/d/jax-compilation-cache`, about 15 MB per version of the code: entries are keyed
-by the compiled program, so a change only adds entries; `make clean` or `pytest --cache-clear`
-empties it). Later runs take about 30 s. A `JAX_COMPILATION_CACHE_DIR` set in the environment is
-used instead.
+Compiling the solvers dominates the run time even at small size, so the kernel shares the
+run's persistent compilation cache (set up in conftest.py, passed on in the environment).
 
 The kernel is always this interpreter (the project's venv): only ipykernel's native kernel spec
 is used, whose command is `sys.executable -m ipykernel_launcher`, never a `python3` kernel spec
@@ -77,19 +73,10 @@ def test_the_kernel_is_this_interpreter():
     assert argv[:3] == [sys.executable, "-m", "ipykernel_launcher"]
 
 
-@pytest.fixture(scope="module")
-def kernel_env(pytestconfig) -> dict:
-    env = dict(os.environ)
-    cache = getattr(pytestconfig, "cache", None)  # None with -p no:cacheprovider
-    if "JAX_COMPILATION_CACHE_DIR" not in env and cache is not None:
-        env["JAX_COMPILATION_CACHE_DIR"] = str(cache.mkdir("jax-compilation-cache"))
-    return env
-
-
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
-def test_notebook_runs(path: pathlib.Path, kernel_env: dict):
+def test_notebook_runs(path: pathlib.Path):
     before = path.read_bytes()
-    nb = execute(path, small=True, env=kernel_env)
+    nb = execute(path, small=True)
     errors = [
         o for c in nb.cells if c.cell_type == "code" for o in c.outputs if o.output_type == "error"
     ]

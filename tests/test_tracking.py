@@ -12,7 +12,7 @@ import cobot_ik as ck
 from cobot_ik import _srs, paper
 from cobot_ik.integrators import INTEGRATORS
 
-from helpers import random_q
+from helpers import UserLine, random_q
 
 
 def test_geometric_j5_equals_jacfwd(robot):
@@ -98,28 +98,6 @@ def test_gradients_through_the_tracker_match_finite_differences():
         e[k] = h
         fd = (loss(path.p_end, q0 + e) - loss(path.p_end, q0 - e)) / (2 * h)
         assert float(g_q0[k]) == pytest.approx(float(fd), rel=1e-5, abs=1e-7)
-
-
-@jax.tree_util.register_dataclass
-@dataclasses.dataclass(frozen=True)
-class UserLine:
-    """A user's own path class, outside the package and from public names only: a straight
-    line at a fixed orientation timed by eq. 20, following the path protocol (`pose`,
-    `duration`, `core_ndims`; no `frame_rate`, so the tracker differentiates `pose`)."""
-
-    p_start: jax.Array
-    p_end: jax.Array
-    euler: jax.Array
-    duration: jax.Array
-    core_ndims: ClassVar[dict[str, int]] = {"p_start": 1, "p_end": 1, "euler": 1, "duration": 0}
-
-    def pose(self, t):
-        s, _ = ck.motion_law(t, self.duration)
-        p = self.p_start + s[..., None] * (self.p_end - self.p_start)
-        rot = jnp.broadcast_to(ck.euler_zyz(self.euler), (*p.shape[:-1], 3, 3))
-        top = jnp.concatenate([rot, p[..., :, None]], axis=-1)
-        bottom = jnp.broadcast_to(jnp.array([0.0, 0.0, 0.0, 1.0], p.dtype), (*p.shape[:-1], 1, 4))
-        return jnp.concatenate([top, bottom], axis=-2)
 
 
 def test_a_users_path_class_tracks_like_the_librarys_and_batches_lane_aligned():

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _math
+from . import _math, trajectory
 from . import _srs as srs
 from . import _vec as v
 from ._srs import remove_base_tool, wrist_dots, wrist_sines
@@ -47,16 +47,7 @@ class Gains(NamedTuple):
 def desired(robot: Robot, path, t):
     """The path's flange pose at t in the paper's frame and its time derivative:
     `((rot7, p7), (rot7_dot, p7_dot))`, rotation columns and positions, struct of arrays."""
-    t = jnp.asarray(t)
-    if hasattr(path, "frame_rate"):  # the library's paths: closed forms, nothing stacked
-        pose, rate = v.materialize(path.frame_rate(t))
-    else:  # any pytree with pose(t)
-
-        def frame(t):
-            T = path.pose(t)
-            return v.frame_of_matrix(T), v.unstack(T[..., :3, 3])
-
-        pose, rate = jax.jvp(frame, (t,), (jnp.ones_like(t),))
+    pose, rate = v.materialize(trajectory.frame_rate(path, t))
     # base⁻¹ · T · tool⁻¹ is linear in T: its derivative is the same map of Ṫ.
     return jax.jvp(lambda pose: remove_base_tool(robot, *pose), (pose,), (rate,))
 

@@ -240,8 +240,7 @@ def pose_entries(T: jax.Array) -> tuple[v.Frame, v.Vec, jax.Array]:
 
 def remove_base_tool(robot: Robot, rot: v.Frame, p: v.Vec) -> tuple[v.Frame, v.Vec]:
     """`base⁻¹ · T · tool⁻¹`: the pose of frame 7 of the paper's chain."""
-    base, p_base = v.frame_of_matrix(robot.base), v.unstack(robot.base[..., :3, 3])
-    tool, p_tool = v.frame_of_matrix(robot.tool), v.unstack(robot.tool[..., :3, 3])
+    (base, p_base), (tool, p_tool) = v.pose_of_matrix(robot.base), v.pose_of_matrix(robot.tool)
     rot_t = v.frame_mul_t(rot, tool)  # R Rtᵀ
     p_flange = v.sub(v.sub(p, v.frame_vec(rot_t, p_tool)), p_base)
     return v.frame_t_mul(base, rot_t), v.frame_t_vec(base, p_flange)

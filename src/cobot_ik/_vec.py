@@ -200,6 +200,12 @@ def frame_of_matrix(m: jax.Array) -> Frame:
     return tuple((m[..., 0, j], m[..., 1, j], m[..., 2, j]) for j in range(3))  # type: ignore[return-value]
 
 
+def pose_of_matrix(m: jax.Array) -> tuple[Frame, Vec]:
+    """The rotation columns and the position of the `(..., 4, 4)` pose `m` (`pose_matrix`'s
+    inverse)."""
+    return frame_of_matrix(m), unstack(m[..., :3, 3])
+
+
 def pose_matrix(frame: Frame, p: Vec) -> jax.Array:
     """Stack a rotation and a position into `(..., 4, 4)`."""
     (x, y, z) = frame

@@ -139,14 +139,27 @@ class Path:
     def frame(self, t) -> tuple[v.Frame, v.Vec]:
         """The pose of `pose(t)` as struct of arrays: (rotation columns, position), each
         entry an array of shape `(...)`."""
-        T = self.pose(t)
-        return v.frame_of_matrix(T), v.unstack(T[..., :3, 3])
+        return v.pose_of_matrix(self.pose(t))
 
     def frame_rate(self, t) -> tuple[tuple[v.Frame, v.Vec], tuple[v.Frame, v.Vec]]:
         """`frame(t)` and its time derivative (per second), what the tracker evaluates at
         every step; by forward-mode autodiff unless a path gives it in closed form."""
-        t = jnp.asarray(t)
-        return jax.jvp(self.frame, (t,), (jnp.ones_like(t),))
+        return _differentiated(self.frame, t)
+
+
+def frame_rate(path, t) -> tuple[tuple[v.Frame, v.Vec], tuple[v.Frame, v.Vec]]:
+    """The pose of any path of the protocol at times `t` (struct of arrays: rotation columns,
+    position) and its time derivative (per second): `path.frame_rate(t)` where the path has
+    one (the library's paths: closed forms), else forward-mode autodiff of `path.pose`."""
+    if hasattr(path, "frame_rate"):
+        return path.frame_rate(t)
+    return _differentiated(lambda t: v.pose_of_matrix(path.pose(t)), t)
+
+
+def _differentiated(fn, t):
+    """`(fn(t), dfn/dt)` by forward-mode autodiff."""
+    t = jnp.asarray(t)
+    return jax.jvp(fn, (t,), (jnp.ones_like(t),))
 
 
 @jax.tree_util.register_dataclass
