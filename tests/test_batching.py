@@ -104,6 +104,33 @@ def test_solve_compiles_one_search_for_batches_of_one_to_sixteen_poses():
     assert empty.q.shape == (0, 7) and empty.ok.shape == (0,) and empty.q.dtype == np.float64
 
 
+def test_feasible_swivel_compiles_one_program_for_batches_of_one_to_sixteen_poses():
+    from cobot_ik import feasible
+
+    T = _poses(16, seed=5)
+    branch = np.arange(16) % 8
+    jax.clear_caches()  # (counts this test's programs only)
+    whole = ck.feasible_swivel(ROBOT, T, branch)
+    parts = [
+        ck.feasible_swivel(ROBOT, T[:1], 3),
+        ck.feasible_swivel(ROBOT, T[1:4], branch[1:4]),
+        ck.feasible_swivel(ROBOT, T[4:].reshape(3, 4, 4, 4), branch[4:].reshape(3, 4)),
+    ]
+    empty = ck.feasible_swivel(ROBOT, T[:0])
+    assert feasible._feasible._cache_size() == 1
+    first = ck.feasible_swivel(ROBOT, T[0], 0)  # (one unbatched pose: its own program)
+    assert parts[2].lo.shape == (3, 4, 12) and parts[2].whole.shape == (3, 4)
+    for part, index in zip(parts[1:], (slice(1, 4), slice(4, None)), strict=True):
+        got = jax.tree.map(lambda x: np.asarray(x).reshape(-1), part)
+        _assert_same(got, jax.tree.map(lambda x, i=index: np.asarray(x)[i].reshape(-1), whole))
+    _assert_same(
+        jax.tree.map(np.asarray, ck.feasible_swivel(ROBOT, T[:1], 0)),
+        jax.tree.map(lambda x: np.asarray(x)[:1], whole),
+    )
+    np.testing.assert_allclose(np.asarray(first.lo), np.asarray(whole.lo)[0], atol=1e-12)
+    assert empty.lo.shape == (0, 12) and empty.whole.shape == (0,)
+
+
 def test_track_compiles_one_program_for_batches_of_one_to_sixteen_paths():
     from cobot_ik import tracking
 

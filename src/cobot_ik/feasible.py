@@ -25,6 +25,7 @@ import numpy as np
 
 from . import _checks, _math
 from . import _vec as v
+from ._batch import aligned_call
 from ._limit_roots import limit_roots
 from ._srs import BRANCH_VARIANT, PI
 from .closed_form import (
@@ -364,9 +365,14 @@ def feasible_swivel(robot: Robot, T, branch=0) -> SwivelIntervals:
         or no swivel angle keeps every joint within its limits. The ends are the closed-form
         roots of `q_i(θ) = q_min_i` or `q_max_i` (Shimizu et al. 2008; see the module doc),
         exact to rounding, and differentiable in `T`.
+
+    A batch is padded to a bucket length (`_batch.bucket_length`) outside the compiled
+    program: batches of 1 to 16 poses share one program (a new one compiles for 5-9 s), and
+    any batch up to 4,096 poses one of 46 more.
     """
     T = _checks.pose(T, "T")
     branch = _checks.branch(branch)
     if _checks.is_concrete(T):
         _checks.pose_values(T, "T")
-    return _feasible(robot, T, jnp.broadcast_to(branch, T.shape[:-2]))
+    branch = jnp.broadcast_to(branch, T.shape[:-2])
+    return aligned_call(functools.partial(_feasible, robot), (T, branch), (2, 0), bucket=True)
