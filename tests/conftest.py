@@ -47,28 +47,31 @@ def pytest_configure(config):
 
 
 SECONDS = {
-    "test_swivel.py": 450,
-    "test_tracking.py": 280,
-    "test_notebooks.py": 230,
-    "test_analytic.py": 220,
-    "test_sharding.py": 200,
-    "test_closed_form.py": 100,
-    "test_cli.py": 90,
-    "test_objectives.py": 80,
-    "test_kinematics.py": 70,
-    "test_trajectory.py": 50,
-    "test_batching.py": 40,
+    "test_solve.py": 330,
+    "test_tracking.py": 310,
+    "test_sharding.py": 280,
+    "test_notebooks.py": 270,
+    "test_swivel.py": 200,
+    "test_analytic.py": 180,
+    "test_cli.py": 110,
+    "test_feasible.py": 90,
+    "test_closed_form.py": 80,
+    "test_reliability.py": 45,
+    "test_objectives.py": 70,
+    "test_trajectory.py": 55,
+    "test_kinematics.py": 40,
+    "test_batching.py": 35,
 }
-"""About how long each test file takes on one of two workers (2026-12-18): the heaviest run
-first (see `pytest_collection_modifyitems`). Only the order matters; files not named here
-come last."""
+"""About how long each test file takes on one of two workers (2026-12-20, a fresh cache): the
+heaviest run first (see `pytest_collection_modifyitems`). Only the order matters; files not
+named here come last."""
 
 
 def pytest_collection_modifyitems(config, items):
     """The files in decreasing order of `SECONDS`, tests within a file in their order. With
     `--dist loadfile --no-loadscope-reorder` (make test), xdist hands whole files to the workers
     in this order, as each becomes free: the longest first, which balances the two workers
-    (in name order, test_swivel.py, a quarter of the suite, started last)."""
+    (in name order, the search's tests, a quarter of the suite, started last)."""
     order = {}
     for item in items:
         order.setdefault(item.path.name, len(order))
@@ -120,11 +123,11 @@ _MAP_LIMIT = _map_limit()  # (read once, not after every test)
 def _bounded_code_mappings():
     """Every program XLA's CPU backend compiles maps three pages per kernel (code, constants,
     data): about 1,500 regions for one `solve`, which never go away while the program is
-    cached. A worker that runs test_swivel.py alone ends with some 51,000, and one that went on
-    to other files reached the kernel's limit (vm.max_map_count, 65,530) and died in XLA's
-    compiler with a segmentation fault. After a test that leaves more than half the limit
-    mapped, the compiled programs are dropped (`jax.clear_caches`; later tests compile what
-    they need again)."""
+    cached. A worker that ran the search's tests (then one file) alone ended with some 51,000,
+    and one that went on to other files reached the kernel's limit (vm.max_map_count, 65,530)
+    and died in XLA's compiler with a segmentation fault. After a test that leaves more than
+    half the limit mapped, the compiled programs are dropped (`jax.clear_caches`; later tests
+    compile what they need again)."""
     yield
     if _mapped_regions() > _MAP_LIMIT // 2:
         jax.clear_caches()

@@ -81,3 +81,34 @@ class UserLine:
         top = jnp.concatenate([rot, p[..., :, None]], axis=-1)
         bottom = jnp.broadcast_to(jnp.array([0.0, 0.0, 0.0, 1.0], p.dtype), (*p.shape[:-1], 1, 4))
         return jnp.concatenate([top, bottom], axis=-2)
+
+
+def random_poses(robot: ck.Robot, n, seed: int = 0) -> jax.Array:
+    """The poses `fk(robot, random_q(robot, n, seed))`, shape `(*n, 4, 4)`."""
+    return ck.fk(robot, random_q(robot, n, seed=seed))
+
+
+def reference_minimum(robot, T, objective, branch, n=3600, iterations=60):
+    """Brute force: the best feasible point of an n-point grid, refined by golden section on
+    the two neighbouring grid cells (infeasible points count as +inf)."""
+    grid = ck.swivel_grid(robot, T, n, objective, branch=branch)
+    values = np.where(np.asarray(grid.ok), np.asarray(grid.value), np.inf)
+    k = np.argmin(values, axis=-1)
+    best = np.take_along_axis(values, k[..., None], -1)[..., 0]
+    ring = np.asarray(grid.swivel)
+
+    def f(theta):
+        sol = ck.ik(robot, T, jnp.asarray(theta), branch)
+        return np.where(np.asarray(sol.ok), np.asarray(objective(robot, sol.q)), np.inf)
+
+    step = 2 * np.pi / n
+    a, b = ring[k] - step, ring[k] + step
+    ratio = (np.sqrt(5) - 1) / 2
+    c, d = b - ratio * (b - a), a + ratio * (b - a)
+    fc, fd = f(c), f(d)
+    for _ in range(iterations):
+        left = fc < fd
+        a, b = np.where(left, a, c), np.where(left, d, b)
+        c, d = b - ratio * (b - a), a + ratio * (b - a)
+        fc, fd = f(c), f(d)
+    return np.minimum(best, np.minimum(fc, fd)), np.asarray(grid.ok).any(-1)
