@@ -280,7 +280,7 @@ class _Constant:
         # Fresh arrays of the precision in force, compiled in as constants: JAX lowers a NumPy
         # constant it has seen before (a preset's) as it did then, in float32 after a switch of
         # `jax_enable_x64`, against the float64 the program now expects.
-        dtype = jnp.zeros(()).dtype
+        dtype = jax.dtypes.canonicalize_dtype(np.float64)
         self.robot = robot = jax.tree.map(lambda x: np.array(x, dtype), robot)
         leaves = [np.asarray(x) for x in jax.tree.leaves(robot)]
         self._key = (robot.name, tuple((x.dtype.str, x.shape, x.tobytes()) for x in leaves))
