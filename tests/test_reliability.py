@@ -1,9 +1,16 @@
 """Failures that would be silent or contagious: process-wide state, switches and bad settings."""
 
 import os
+import re
 import subprocess
 import sys
 import textwrap
+
+import jax
+import numpy as np
+import pytest
+
+import cobot_ik as ck
 
 SWITCH = textwrap.dedent(
     """
@@ -46,3 +53,82 @@ def test_switching_x64_after_track_keeps_every_preset_working():
     )
     assert res.returncode == 0, res.stderr[-3000:]
     assert res.stdout.strip() == "ok"
+
+
+PATH = ck.paper.rectilinear().path
+EYE = np.broadcast_to(np.eye(4), (3, 4, 4))
+
+# (id, call, a piece of the message): each refused with one line, before any work.
+REFUSED = [
+    ("path-field-of-2", lambda: ck.track(ck.PAPER_ARM, PATH.replace(p_start=np.zeros(2))),
+     "p_start must have shape (..., 3)"),
+    ("path-field-of-5", lambda: ck.track(ck.PAPER_ARM, PATH.replace(p_start=np.zeros(5))),
+     "p_start must have shape (..., 3)"),
+    ("path-field-nan", lambda: ck.track(ck.PAPER_ARM, PATH.replace(p_end=np.full(3, np.nan))),
+     "p_end must be finite"),
+    ("path-batches-differ",
+     lambda: ck.track(ck.PAPER_ARM, PATH.replace(p_start=np.zeros((3, 3)), p_end=np.ones((4, 3)))),
+     "p_start (3,), p_end (4,)"),
+    ("duration-zero", lambda: ck.track(ck.PAPER_ARM, PATH.replace(duration=0.0)),
+     "duration must be positive"),
+    ("duration-negative", lambda: ck.track(ck.PAPER_ARM, PATH.replace(duration=-1.0), steps=5),
+     "duration must be positive"),
+    ("duration-nan", lambda: ck.track(ck.PAPER_ARM, PATH.replace(duration=np.nan)),
+     "duration must be finite"),
+    ("gain-nan", lambda: ck.track(ck.PAPER_ARM, PATH, gain=np.nan), "gain must be positive"),
+    ("gain-negative", lambda: ck.track(ck.PAPER_ARM, PATH, gain=-10.0), "gain must be positive"),
+    ("eps0-nan", lambda: ck.track(ck.PAPER_ARM, PATH, eps0=np.nan), "eps0 must be non-negative"),
+    ("eps0-negative", lambda: ck.track(ck.PAPER_ARM, PATH, eps0=-1e-3), "eps0 must be"),
+    ("w0-zero", lambda: ck.track(ck.PAPER_ARM, PATH, w0=0.0), "w0 must be positive"),
+    ("steps-zero", lambda: ck.track(ck.PAPER_ARM, PATH, steps=0), "steps must be an integer"),
+    ("steps-negative", lambda: ck.track(ck.PAPER_ARM, PATH, steps=-3), "steps must be"),
+    ("steps-fraction", lambda: ck.track(ck.PAPER_ARM, PATH, steps=1.5), "steps must be"),
+    ("swivel-nan", lambda: ck.track(ck.PAPER_ARM, PATH, swivel=np.nan), "swivel must be finite"),
+    ("dt-inf", lambda: ck.track(ck.PAPER_ARM, PATH, dt=np.inf), "dt must be a positive finite"),
+    ("null-space-shape", lambda: ck.track(ck.PAPER_ARM, PATH, steps=3, null_space=lambda r, q: q),
+     "null_space(robot, q) must return (..., 4)"),
+    ("sampled-times-nan", lambda: ck.SampledPath.from_poses([0.0, np.nan, 2.0], EYE),
+     "times must be finite"),
+    ("sampled-poses-nan", lambda: ck.SampledPath.from_poses([0.0, 1.0, 2.0], EYE * np.nan),
+     "poses must be finite"),
+    ("sampled-poses-not-rigid", lambda: ck.SampledPath.from_poses([0.0, 1.0, 2.0], 2 * EYE),
+     "must be a rotation matrix"),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize(("call", "message"), [r[1:] for r in REFUSED], ids=[r[0] for r in REFUSED])
+def test_track_refuses_bad_paths_and_settings_in_one_line(call, message):
+    with pytest.raises(ValueError, match=re.escape(message)) as err:
+        call()
+    assert "\n" not in str(err.value)
+
+
+def test_a_branch_outside_0_to_7_is_refused_outside_jit_and_flagged_under_it():
+    T = ck.fk(ck.IIWA14, np.zeros(7) + 0.3)
+    for bad in (8, -1, "2", 2.0):
+        with pytest.raises(ValueError, match=r"branch must be an integer in 0\.\.7"):
+            ck.ik(ck.IIWA14, T, 0.0, bad)
+    under_jit = jax.jit(lambda b: ck.ik(ck.IIWA14, T, 0.0, b))
+    sol = under_jit(np.array([9, -1, 7, 0], np.int32))
+    assert list(np.asarray(sol.ok)) == [False, False, True, True]
+    flags = np.asarray(sol.status) & int(ck.Status.INVALID_INPUT)
+    assert list(flags != 0) == [True, True, False, False]
+
+
+def test_a_swivel_angle_beyond_the_range_of_sincos_is_refused_not_nan():
+    T = ck.fk(ck.IIWA14, np.zeros(7) + 0.3)
+    for bad in (1e30, -1e22, 2e5, np.inf):
+        with pytest.raises(ValueError, match="swivel must be finite and within"):
+            ck.ik(ck.IIWA14, T, bad)
+    sol = jax.jit(lambda s: ck.ik(ck.IIWA14, T, s))(np.array([1e30, 1e10, 0.4]))
+    assert list(np.asarray(sol.ok)) == [False, False, True]
+    assert np.all(np.asarray(sol.status)[:2] & int(ck.Status.INVALID_INPUT))
+    assert np.all(np.isfinite(np.asarray(sol.q)))
+    # Within the range, an angle and the same angle a few turns on give the same joints.
+    near = ck.ik(ck.IIWA14, T, 0.4 + 2 * np.pi * 1000)
+    np.testing.assert_allclose(np.asarray(near.q), np.asarray(sol.q)[2], atol=1e-9)
+
+
+def test_joint_angles_beyond_the_range_of_sincos_are_refused_by_fk():
+    with pytest.raises(ValueError, match="q must be finite and within"):
+        ck.fk(ck.IIWA14, np.full(7, 1e30))

@@ -46,9 +46,17 @@ def float_array(x, name: str, dtype=None) -> jax.Array:
     return x.astype(dtype)
 
 
-def finite(x: jax.Array, name: str) -> None:
-    if is_concrete(x) and not np.all(np.isfinite(np.asarray(x))):
-        raise ValueError(f"{name} must be finite (found NaN or inf).")
+def finite(x: jax.Array, name: str, bound: float | None = None) -> None:
+    """Raise `ValueError` unless the concrete `x` is finite (and within ±`bound`)."""
+    if not is_concrete(x):
+        return
+    x = np.asarray(x)
+    if bound is None:
+        if not np.all(np.isfinite(x)):
+            raise ValueError(f"{name} must be finite (found NaN or inf).")
+    elif not np.all(np.abs(x) <= bound):  # (NaN fails too)
+        worst = x.ravel()[np.argmax(~(np.abs(x.ravel()) <= bound))]
+        raise ValueError(f"{name} must be finite and within ±{bound:g} rad, got {worst}.")
 
 
 def joints(q, name: str = "q", n: int = 7, dtype=None) -> jax.Array:
@@ -56,7 +64,7 @@ def joints(q, name: str = "q", n: int = 7, dtype=None) -> jax.Array:
     q = float_array(q, name, dtype)
     if q.ndim < 1 or q.shape[-1] != n:
         raise ValueError(f"{name} must have shape (..., {n}), got {q.shape}.")
-    finite(q, name)
+    finite(q, name, _math.ANGLE_RANGE)
     return q
 
 
@@ -95,22 +103,25 @@ def pose_values(T, name: str = "T") -> None:
         raise ValueError(f"{name}[..., 3, :] must be (0, 0, 0, 1), off by {row_error:.2e}.")
 
 
-def explain_flagged(status, T, finite_too: tuple = ()) -> None:
+def explain_flagged(status, T, finite_too: tuple = (), bound: float | None = None) -> None:
     """Outside `jit`, where `status` (int `Status` flags) marks a pose INVALID_INPUT (the
     solvers check the values in the graph), raise the `ValueError` that says what is wrong:
-    an array of `finite_too` (`(array, name)` pairs) not finite, else `T` (poses) not finite
-    rigid transforms. Nothing under a trace."""
+    an array of `finite_too` (`(array, name)` pairs) not finite (or beyond ±`bound`), else `T`
+    (poses) not finite rigid transforms. Nothing under a trace."""
     if is_concrete(status, T, *(x for x, _ in finite_too)):
         if np.any(np.asarray(status) & int(Status.INVALID_INPUT)):
             for x, name in finite_too:
-                finite(x, name)
+                finite(x, name, bound)
             pose_values(T, "T")
             raise ValueError("T must hold finite rigid transforms.")  # pragma: no cover
 
 
 def branch(b) -> jax.Array:
     """Check a branch index (integer in 0..7, any shape) and return it as an int32 array."""
-    arr = jnp.asarray(b)
+    try:
+        arr = jnp.asarray(b)
+    except TypeError:
+        raise ValueError(f"branch must be an integer in 0..7, got {b!r}.") from None
     if not jnp.issubdtype(arr.dtype, jnp.integer):
         raise ValueError(f"branch must be an integer in 0..7, got {b!r}.")
     if is_concrete(arr):

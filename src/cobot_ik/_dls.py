@@ -173,7 +173,13 @@ def decoupled_step(robot: Robot, path, gains: Gains, null_space, integrator: Int
         target = v.add(r5_d_rate, v.scale(gain, e))
         z0 = None
         if null_space is not None:
-            z = null_space(robot, jnp.stack(jnp.broadcast_arrays(*qp, *previous), axis=-1))
+            q = jnp.stack(jnp.broadcast_arrays(*qp, *previous), axis=-1)
+            z = jnp.asarray(null_space(robot, q))
+            if z.shape != (*q.shape[:-1], 4):  # (static: checked while tracing)
+                raise ValueError(
+                    f"null_space(robot, q) must return (..., 4) (rad/s, joints 1-4) for q of"
+                    f" shape {q.shape}, got {z.shape}."
+                )
             z0 = tuple(z[..., i] for i in range(4))
         qp_rate = dls_rate(cols, target, k, z0)
         return v.materialize((qp_rate, (jnp.sqrt(v.dot(e, e)), w, k)))

@@ -153,11 +153,17 @@ def _horner(z, coefs):
     return out
 
 
+ANGLE_RANGE = 1e5
+"""rad: `sincos` is accurate for |x| below this; the solvers refuse angles beyond it (joint
+angles and swivel angles: a `ValueError` outside `jit`, `Status.INVALID_INPUT` under it)."""
+
+
 @jax.custom_jvp
 def sincos(x: jax.Array) -> tuple[jax.Array, jax.Array]:
     """`(sin x, cos x)`, elementwise, vectorisable (XLA's CPU `sin`/`cos` are about 5x slower).
 
-    Error: 1e-16 (float64) or 1e-7 (float32) relative to the result's scale, for |x| < 1e5.
+    Error: 1e-16 (float64) or 1e-7 (float32) relative to the result's scale, for |x| below
+    `ANGLE_RANGE` (1e5); beyond, the reduction loses every digit (and can give NaN).
     """
     wide = jnp.finfo(x.dtype).bits >= 64
     pio2 = _PIO2_64 if wide else _PIO2_32

@@ -66,7 +66,7 @@ def _solve_branch0(robot: Robot, T: jax.Array, swivel: jax.Array):
 
     # Stage 1: the pose of the paper's flange, checked.
     rot, p, invalid = pose_entries(T)
-    finite_sw = jnp.isfinite(swivel)
+    finite_sw = jnp.abs(swivel) <= _math.ANGLE_RANGE  # (False for NaN and inf too)
     invalid = invalid | ~finite_sw
     s_sw, c_sw = _math.sincos(jnp.where(finite_sw, swivel, 0))
     rot, p7 = remove_base_tool(robot, rot, p)
@@ -126,6 +126,8 @@ def _branch0(robot: Robot, T: jax.Array, swivel: jax.Array):
 
 def ik_one_branch(robot: Robot, T, swivel, branch) -> IKSolution:
     robot, theta0, flags = _branch0(robot, T, swivel)
+    # (A traced branch outside 0..7 would index the tables clamped: flagged instead.)
+    flags = flags | jnp.where((branch < 0) | (branch > 7), int(Status.INVALID_INPUT), 0)
     sign = jnp.asarray(BRANCH_SIGN, T.dtype)[branch]
     shift = jnp.asarray(BRANCH_SHIFT, T.dtype)[branch]
     return _to_robot(robot, theta0, flags, sign, shift)
@@ -170,7 +172,7 @@ def _pose_and_swivel(T, swivel):
 
 def _raise_if_invalid(sol: IKSolution, T: jax.Array, swivel: jax.Array) -> IKSolution:
     """Outside `jit`, turn an INVALID_INPUT flag into a `ValueError` that says what is wrong."""
-    _checks.explain_flagged(sol.status, T, ((swivel, "swivel"),))
+    _checks.explain_flagged(sol.status, T, ((swivel, "swivel"),), bound=_math.ANGLE_RANGE)
     return sol
 
 

@@ -20,9 +20,10 @@ class Status(enum.IntFlag):
         UNREACHABLE_NEAR: the wrist centre is nearer than `|d3 - d5|` to the shoulder; `q`
             folds the arm, pointing the wrist centre towards it.
         OUTSIDE_LIMITS: some joint of `q` is outside `[q_min, q_max]`.
-        INVALID_INPUT: the pose or the swivel angle held NaN or inf (then `q` is the solution
-            for the identity pose), or the rotation block was not orthonormal (only detected
-            under `jit`; outside it such input raises `ValueError`).
+        INVALID_INPUT: the pose or the swivel angle held NaN or inf, or a swivel angle beyond
+            ±1e5 rad (`_math.ANGLE_RANGE`; then `q` is the solution for the identity pose), or
+            the rotation block was not orthonormal, or the branch was outside 0..7 (only
+            detected under `jit`; outside it such input raises `ValueError`).
         NO_FEASIBLE_SOLUTION: (`solve`) no branch and no swivel angle reaches the pose inside
             the limits.
 

@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _checks
+from . import _checks, _math
 from . import _vec as v
 from ._batch import (
     aligned_length,
@@ -44,7 +44,7 @@ from ._dls import METHODS, Gains, JointLimitAvoidance, ManipulabilityIncrease
 from .analytic import ik
 from .integrators import INTEGRATORS
 from .robot import Robot, batch_shape
-from .trajectory import batchable, cut_paths, pad_paths
+from .trajectory import batchable, check_path, cut_paths, pad_paths
 
 __all__ = [
     "DEFAULT_EPS0",
@@ -111,6 +111,28 @@ class TrackResult(NamedTuple):
     damping: jax.Array
 
 
+def _check_settings(dt, gain, eps0, w0, swivel, steps) -> None:
+    """One-line `ValueError`s for the numbers of `track` (those that are concrete)."""
+    if not (isinstance(dt, int | float | np.integer | np.floating) and 0 < dt < np.inf):
+        raise ValueError(f"dt must be a positive finite number (s), got {dt!r}.")
+    for name, x, low, unit in (
+        ("gain", gain, "positive", "1/s"),
+        ("eps0", eps0, "non-negative", "m²"),
+        ("w0", w0, "positive", "m³"),
+    ):
+        if _checks.is_concrete(x):
+            values = np.asarray(x, dtype=float)
+            bad = ~np.isfinite(values) | (values < 0 if low == "non-negative" else values <= 0)
+            if np.any(bad):
+                raise ValueError(f"{name} must be {low} and finite ({unit}), got {x!r}.")
+    _checks.finite(swivel, "swivel", _math.ANGLE_RANGE)
+    if steps is not None:
+        if isinstance(steps, bool) or not isinstance(steps, int | np.integer):
+            raise ValueError(f"steps must be an integer >= 1, got {steps!r}.")
+        if steps < 1:
+            raise ValueError(f"steps must be an integer >= 1, got {steps}.")
+
+
 def track(
     robot: Robot,
     path,
@@ -162,8 +184,8 @@ def track(
         raise ValueError(f"method must be one of {tuple(METHODS)}, got {method!r}.")
     if method != "decoupled" and null_space is not None:
         raise ValueError("null_space is only supported with method='decoupled'.")
-    if not dt > 0:
-        raise ValueError(f"dt must be positive (s), got {dt}.")
+    _check_settings(dt, gain, eps0, w0, swivel, steps)
+    check_path(path)
     bound = INTEGRATORS[integrator].stable_gain_step
     if _checks.is_concrete(gain) and np.any(np.asarray(gain) * dt >= bound):
         raise ValueError(

@@ -99,6 +99,49 @@ def _checked_core_ndims(path) -> dict[str, int]:
     return core
 
 
+def check_path(path) -> None:
+    """Raise a one-line `ValueError` for a path `track` cannot track as it means: a
+    `batchable` path whose fields do not cover `core_ndims`, have fewer axes than their core
+    axes, core sizes other than the class's `core_shapes` (optional: a tuple per field, None
+    for a free size), or batch shapes that do not broadcast (the fields named); a concrete
+    path with NaN or inf in a field, or a `duration` that is not positive."""
+    cls = type(path).__name__
+    if batchable(path):
+        core = _checked_core_ndims(path)
+        sizes = getattr(path, "core_shapes", {})
+        batches = {}
+        for f, k in core.items():
+            shape = np.shape(getattr(path, f))
+            if len(shape) < k:
+                raise ValueError(f"{cls}.{f} must have {k} core axes, got shape {shape}.")
+            want = sizes.get(f)
+            got = shape[len(shape) - k :]
+            if want is not None and any(w not in (None, g) for w, g in zip(want, got, strict=True)):
+                free = tuple("n" if w is None else w for w in want)
+                raise ValueError(
+                    f"{cls}.{f} must have shape (..., {', '.join(map(str, free))}), got {shape}."
+                )
+            batches[f] = shape[: len(shape) - k]
+        try:
+            np.broadcast_shapes(*batches.values())
+        except ValueError:
+            raise ValueError(
+                f"the batch shapes of {cls}'s fields do not broadcast: "
+                + ", ".join(f"{f} {b}" for f, b in batches.items())
+            ) from None
+    leaves = jax.tree.leaves(path)
+    if not _checks.is_concrete(leaves):
+        return
+    named = jax.tree_util.tree_flatten_with_path(path)[0]
+    for key, x in named:
+        if np.issubdtype(np.asarray(x).dtype, np.inexact) and not np.all(np.isfinite(x)):
+            name = jax.tree_util.keystr(key)
+            raise ValueError(f"{cls}{name} must be finite (found NaN or inf).")
+    duration = np.asarray(path.duration)
+    if not np.all(np.isfinite(duration) & (duration > 0)):
+        raise ValueError(f"{cls}.duration must be positive and finite (s), got {duration}.")
+
+
 def pad_paths(path, batch: tuple, m: int):
     """A `batchable` path broadcast to `batch`, flattened and padded to `m` paths by repeating
     the last (`_batch.flatten_pad`), so that every path is evaluated by the same vector code.
@@ -185,6 +228,12 @@ class LinePath(Path):
         "euler_end": 1,
         "duration": 0,
     }
+    core_shapes: ClassVar[dict[str, tuple]] = {
+        "p_start": (3,),
+        "p_end": (3,),
+        "euler_start": (3,),
+        "euler_end": (3,),
+    }
 
     def pose(self, t) -> jax.Array:
         """Desired tool pose at time `t` (s): `(..., 4, 4)`."""
@@ -227,6 +276,13 @@ class ArcPath(Path):
         "euler_start": 1,
         "euler_end": 1,
         "duration": 0,
+    }
+    core_shapes: ClassVar[dict[str, tuple]] = {
+        "p_start": (3,),
+        "p_via": (3,),
+        "p_end": (3,),
+        "euler_start": (3,),
+        "euler_end": (3,),
     }
 
     def circle(self) -> tuple[jax.Array, jax.Array, jax.Array, jax.Array, jax.Array]:
@@ -305,6 +361,13 @@ class SampledPath(Path):
         "quaternion_curvature": 2,
         "duration": 0,
     }
+    core_shapes: ClassVar[dict[str, tuple]] = {
+        "times": (None,),
+        "positions": (None, 3),
+        "quaternions": (None, 4),
+        "position_curvature": (None, 3),
+        "quaternion_curvature": (None, 4),
+    }
 
     @classmethod
     def from_poses(cls, times, poses) -> SampledPath:
@@ -317,6 +380,10 @@ class SampledPath(Path):
                 f"times (..., n) with n >= 2 and poses (..., n, 4, 4) are needed, got"
                 f" {times.shape} and {poses.shape}."
             )
+        if _checks.is_concrete(times, poses):
+            if not np.all(np.isfinite(np.asarray(times))):
+                raise ValueError("times must be finite (found NaN or inf).")
+            _checks.pose_values(poses, "poses")
         if _checks.is_concrete(times) and (
             np.any(np.diff(np.asarray(times), axis=-1) <= 0)
             or np.any(np.asarray(times)[..., 0] != 0)
