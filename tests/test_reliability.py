@@ -2,6 +2,8 @@
 
 import os
 import re
+import signal
+import stat
 import subprocess
 import sys
 import textwrap
@@ -11,6 +13,7 @@ import numpy as np
 import pytest
 
 import cobot_ik as ck
+from cobot_ik.cli import main
 
 SWITCH = textwrap.dedent(
     """
@@ -132,3 +135,85 @@ def test_a_swivel_angle_beyond_the_range_of_sincos_is_refused_not_nan():
 def test_joint_angles_beyond_the_range_of_sincos_are_refused_by_fk():
     with pytest.raises(ValueError, match="q must be finite and within"):
         ck.fk(ck.IIWA14, np.full(7, 1e30))
+
+
+def test_float16_poses_are_refused_with_the_reason():
+    T = np.asarray(ck.fk(ck.IIWA14, np.zeros(7) + 0.3)).astype(np.float16)
+    with pytest.raises(ValueError, match="T is float16: its rotations are orthonormal only"):
+        ck.ik(ck.IIWA14, T, 0.0)
+
+
+# --- the command: no input lost, nothing left behind ---------------------------------------------
+
+
+@pytest.fixture
+def folder(tmp_path, monkeypatch):
+    """A folder with `poses.npy` (3 poses of the iiwa 14), the working directory."""
+    monkeypatch.chdir(tmp_path)
+    np.save(tmp_path / "poses.npy", np.asarray(ck.fk(ck.IIWA14, np.zeros((3, 7)) + 0.3)))
+    return tmp_path
+
+
+def _one_error_line(capsys) -> str:
+    out, err = capsys.readouterr()
+    assert out == "" and len(err.splitlines()) == 1, err
+    return err
+
+
+def test_the_output_may_not_be_the_input(folder, capsys):
+    before = (folder / "poses.npy").read_bytes()
+    for out in ("poses.npy", "./poses.npy", str(folder / "poses.npy")):
+        assert main(["solve", "poses.npy", "--swivel", "0", "-o", out]) == 1
+        assert "is the input poses.npy: it would be overwritten" in _one_error_line(capsys)
+    # nor the status file written beside a .npy output
+    (folder / "x.status.npy").write_bytes(before)
+    assert main(["solve", "x.status.npy", "--swivel", "0", "-o", "x.npy"]) == 1
+    assert "x.status.npy is the input" in _one_error_line(capsys)
+    assert (folder / "poses.npy").read_bytes() == before
+    assert (folder / "x.status.npy").read_bytes() == before and not (folder / "x.npy").exists()
+
+
+def test_an_output_that_cannot_be_written_is_refused_before_any_work(folder, capsys):
+    # (/proc refuses new files, even to root)
+    assert main(["solve", "poses.npy", "-o", "/proc/solved.npy"]) == 1
+    assert "cannot write in /proc" in _one_error_line(capsys)
+
+
+def test_a_replaced_output_keeps_its_permissions(folder, capsys):
+    out = folder / "private.csv"
+    out.write_text("old\n")
+    out.chmod(0o600)
+    assert main(["solve", "poses.npy", "--swivel", "0", "-o", "private.csv"]) == 0
+    assert stat.S_IMODE(out.stat().st_mode) == 0o600
+    assert out.read_text().startswith("q1,")
+
+
+def test_sigterm_while_writing_leaves_neither_output_nor_temporary_file(folder, capsys):
+    def terminated_while_writing(f, array):  # (np.save, interrupted halfway)
+        f.write(b"\x93NUMPY half")
+        os.kill(os.getpid(), signal.SIGTERM)
+
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(np, "save", terminated_while_writing)
+        code = main(["solve", "poses.npy", "--swivel", "0", "-o", "out.npy"])
+    assert code == 128 + signal.SIGTERM
+    assert "terminated" in capsys.readouterr().err
+    assert sorted(p.name for p in folder.iterdir()) == ["poses.npy"]
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # (restored)
+
+
+def test_a_robot_file_nested_too_deeply_is_one_line(folder, capsys):
+    (folder / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
+    assert main(["solve", "poses.npy", "--robot", "deep.json", "-o", "o.npy"]) == 1
+    assert "nested too deeply" in _one_error_line(capsys)
+
+
+def test_version_and_every_command_has_a_description(capsys):
+    with pytest.raises(SystemExit) as exit:
+        main(["--version"])
+    assert exit.value.code == 0 and capsys.readouterr().out.strip() == f"cobot-ik {ck.__version__}"
+    for command in ("solve", "track", "demo"):
+        with pytest.raises(SystemExit):
+            main([command, "--help"])
+        text = capsys.readouterr().out
+        assert len(text.split("\n\n")[1].split()) > 10, text  # a paragraph after the usage

@@ -36,13 +36,16 @@ def is_numeric(value) -> bool:
 
 
 def float_array(x, name: str, dtype=None) -> jax.Array:
-    """`x` as a floating jax array (`dtype` if given, else its own or the default float)."""
+    """`x` as a floating jax array (`dtype` if given, else its own, float32 for a half
+    precision, or the default float)."""
     try:
         x = jnp.asarray(x)
     except TypeError as err:
         raise ValueError(f"{name} must be an array of numbers, got {type(x).__name__}.") from err
     if dtype is None:
         dtype = x.dtype if jnp.issubdtype(x.dtype, jnp.floating) else jnp.asarray(1.0).dtype
+        if jnp.finfo(dtype).bits < 32:  # (float16, bfloat16: solved in float32)
+            dtype = jnp.float32
     return x.astype(dtype)
 
 
@@ -74,6 +77,12 @@ def pose(T, name: str = "T") -> jax.Array:
     Its values are checked by `pose_values`: the solvers flag bad values in-graph (cheaply)
     and call it only when something was flagged, to say what is wrong.
     """
+    given = getattr(T, "dtype", None)
+    if given is not None and jnp.issubdtype(given, jnp.floating) and jnp.finfo(given).bits < 32:
+        raise ValueError(
+            f"{name} is {np.dtype(given).name}: its rotations are orthonormal only to about 1e-3;"
+            " give the poses in float32 or float64."
+        )
     T = float_array(T, name)
     if T.ndim < 2 or T.shape[-2:] != (4, 4):
         raise ValueError(f"{name} must have shape (..., 4, 4), got {T.shape}.")

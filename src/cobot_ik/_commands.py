@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+from pathlib import Path
 
 import jax
 
@@ -49,7 +50,9 @@ def run_solve(args) -> int:
     """`cobot-ik solve`: read, check, solve in chunks, write."""
     from . import _io, _robot_file, _write
 
-    out = _io.check_output(args.out, (".npy", ".csv"))
+    sidecar = [_write.status_path(Path(args.out))] if args.out.lower().endswith(".npy") else []
+    inputs = (args.poses, args.seed, args.robot)
+    out = _io.check_output(args.out, (".npy", ".csv"), inputs, also=sidecar)
     robot = _robot_file.load_robot(args.robot)
     T = _io.read_poses(args.poses)
     seeds = None if args.seed is None else _io.read_joints(args.seed, len(T))
@@ -152,7 +155,7 @@ def run_track(args) -> int:
     """`cobot-ik track`: read and check the path, track it from the IK of its first pose."""
     from . import _io, _robot_file, _write
 
-    out = _io.check_output(args.out, (".csv", ".npz"))
+    out = _io.check_output(args.out, (".csv", ".npz"), (args.path, args.robot))
     robot = _robot_file.load_robot(args.robot)
     t, T = _io.read_path(args.path)
 

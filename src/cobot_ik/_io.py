@@ -16,6 +16,8 @@ Input formats (see `cobot-ik solve --help`):
 
 from __future__ import annotations
 
+import os
+import tempfile
 import warnings
 from pathlib import Path
 
@@ -69,8 +71,10 @@ def check_poses(T: np.ndarray, where: str, rows: np.ndarray | None = None) -> np
     return T
 
 
-def check_output(path: str, formats: tuple[str, ...]) -> Path:
-    """The output path, checked before any work: a known extension, an existing directory."""
+def check_output(path: str, formats: tuple[str, ...], inputs=(), also=()) -> Path:
+    """The output path, checked before any work: a known extension, an existing directory in
+    which a file can be created, and neither it nor the files written `also` (a status file
+    beside it) one of the `inputs` (paths; None skipped)."""
     out = Path(path)
     if out.suffix.lower() not in formats:
         raise InputError(
@@ -81,7 +85,28 @@ def check_output(path: str, formats: tuple[str, ...]) -> Path:
         raise InputError(f"output {path} is a directory.")
     if not out.parent.is_dir():
         raise InputError(f"output {path}: directory {out.parent} does not exist.")
+    for target in (out, *map(Path, also)):
+        for given in inputs:
+            if given is not None and _same_file(target, Path(given)):
+                raise InputError(
+                    f"output {target} is the input {given}: it would be overwritten; write"
+                    " to another file."
+                )
+    try:  # (the directory may exist and still refuse files: found now, not after the work)
+        fd, probe = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".probe")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise InputError(f"output {path}: cannot write in {out.parent}: {err.strerror}.") from None
     return out
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether the paths name one file (the same inode, or the same resolved path)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # (one of them does not exist yet)
+        return a.resolve() == b.resolve()
 
 
 def _existing(path: str, formats: tuple[str, ...], what: str) -> tuple[Path, str]:

@@ -39,6 +39,8 @@ def load_robot(spec: str) -> Robot:
         data = tomllib.loads(text) if p.suffix.lower() == ".toml" else json.loads(text)
     except (UnicodeDecodeError, tomllib.TOMLDecodeError, json.JSONDecodeError) as err:
         raise InputError(f"robot file {spec}: {' '.join(str(err).split())}") from None
+    except RecursionError:  # (a file nested thousands of levels deep)
+        raise InputError(f"robot file {spec}: nested too deeply to be a robot.") from None
     if not isinstance(data, dict):
         kind = type(data).__name__
         raise InputError(f"robot file {spec}: must hold a table of fields, got a {kind}.")

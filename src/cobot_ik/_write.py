@@ -2,13 +2,15 @@
 trajectories, in .npy, .npz or .csv.
 
 Outputs are written atomically: to a temporary file in the target's directory, then renamed
-over the target (`os.replace`), so a failure never leaves a half-written file.
+over the target (`os.replace`), so a failure (or SIGINT, SIGTERM: see `cli.main`) never leaves
+a half-written file, nor the temporary one. A replaced file keeps its permissions.
 """
 
 from __future__ import annotations
 
 import itertools
 import os
+import stat
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -29,10 +31,12 @@ def write_atomically(writers: dict[Path, Callable]) -> None:
     `writer(file)` writes into a temporary file (binary) in its target's directory; only when
     all succeeded are they renamed over their targets."""
     temps: dict[Path, str] = {}
-    mode = 0o666 & ~_umask()
+    default_mode = 0o666 & ~_umask()
     path = next(iter(writers))
     try:
         for path, write in writers.items():
+            # A file replaced keeps its permissions (a 0600 file stays private).
+            mode = stat.S_IMODE(path.stat().st_mode) if path.is_file() else default_mode
             fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
             temps[path] = tmp
             with os.fdopen(fd, "wb") as f:

@@ -23,8 +23,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
 
+from . import __version__
 from ._commands import IK_CHUNK, NULL_SPACE, SOLVE_CHUNK, TRACK_CHUNK, run_solve, run_track
 from .integrators import INTEGRATORS
 from .objectives import NAMED
@@ -157,6 +159,7 @@ def _branch_type(text: str) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="cobot-ik", description="Inverse kinematics of 7-DOF SRS arms in JAX.")
+    parser.add_argument("--version", action="version", version=f"cobot-ik {__version__}")
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     raw = argparse.RawDescriptionHelpFormatter
 
@@ -252,7 +255,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(run=run_track, parser=p)
 
     p = commands.add_parser(
-        "demo", help="the paper's experiments, batched: errors, throughput, figures"
+        "demo",
+        help="the paper's experiments, batched: errors, throughput, figures",
+        description="Run the paper's experiments batched (what `make demo` runs): the analytic\n"
+        "IK round trip on N random poses, the rectilinear, curvilinear and through-the-\n"
+        "shoulder paths tracked with P perturbations each, and write their figures and an\n"
+        "animation into DIR.",
+        formatter_class=raw,
     )
     p.add_argument("--robot", choices=tuple(PRESETS), default="paper")
     p.add_argument("--n", type=int, default=100_000, help="number of poses")
@@ -288,6 +297,7 @@ def main(argv: list[str] | None = None) -> int:
     """The `cobot-ik` command. Returns the exit status: 0, 1 for bad input (one line on
     stderr, `cobot-ik: error: ...`), 2 for a usage error, 130 when interrupted."""
     args = build_parser().parse_args(argv)
+    previous = _on_sigterm(_terminated)
     try:
         return args.run(args)
     except (ValueError, OSError) as err:  # _io.InputError, and the library's own checks
@@ -297,6 +307,31 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("cobot-ik: interrupted", file=sys.stderr)
         return 130
+    except _Terminated:
+        print("cobot-ik: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
+    finally:
+        _on_sigterm(previous)
+
+
+class _Terminated(BaseException):
+    """SIGTERM, raised where the command is, so that its `finally` clauses run (an output
+    being written removes its temporary file)."""
+
+
+def _terminated(signum, frame):
+    raise _Terminated
+
+
+def _on_sigterm(handler):
+    """Install `handler` for SIGTERM and return the one before (None where signals cannot be
+    set: not the main thread)."""
+    if handler is None:
+        return None
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:
+        return None
 
 
 if __name__ == "__main__":
