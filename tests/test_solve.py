@@ -194,6 +194,47 @@ def test_gradient_of_solve_matches_finite_differences():
         np.testing.assert_allclose(g, (f[:, :3] - f[:, 3:]) / (2 * h), rtol=1e-3, atol=1e-3)
 
 
+def _wrist_on_the_base_axis(robot) -> np.ndarray:
+    """A configuration of `robot` whose wrist centre lies on the z0 axis (the shoulder
+    singularity): with q3 = 0 the arm is planar, and q4 is bisected until O5's side of the
+    axis, along the elbow's horizontal direction, changes sign."""
+    q = np.array([0.3, 0.5, 0.0, 0.0, 0.4, 0.5, 0.1])
+
+    def side(q4):
+        frames = np.asarray(ck.link_frames(robot, np.concatenate([q[:3], [q4], q[4:]])))
+        elbow, wrist = frames[2, :2, 3], frames[4, :2, 3]  # O3, O5 (x, y)
+        return float(wrist @ elbow)
+
+    lo, hi = 0.0, (2.5 if side(2.5) * side(0.0) < 0 else -2.5)
+    assert side(lo) * side(hi) < 0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if side(mid) * side(lo) > 0 else (lo, mid)
+    return np.concatenate([q[:3], [0.5 * (lo + hi)], q[4:]])
+
+
+def test_gradients_of_solve_are_finite_at_singular_and_unreachable_poses():
+    # The home pose (stretched upright: shoulder, elbow and wrist singular), the wrist centre
+    # on the base axis, a regular pose, and one out of reach (gradient zero): one batch.
+    q = np.stack([np.zeros(7), _wrist_on_the_base_axis(ROBOT), random_q(ROBOT, 1, seed=29)[0]])
+    poses = np.array(ck.fk(ROBOT, q))
+    r5 = np.asarray(ck.wrist_center(ROBOT, q[1, :4]))
+    assert np.hypot(r5[0], r5[1]) < 1e-9
+    far = poses[2].copy()
+    far[:3, 3] *= 5.0
+    poses = jnp.asarray(np.concatenate([poses, far[None]]))
+    for objective in (ck.limit_cost, ck.objectives.Nearest(q[[0, 1, 2, 2]]), None):
+
+        def scalar(p, objective=objective):
+            return jnp.sum(jnp.sin(ck.solve(ROBOT, poses.at[:, :3, 3].add(p), objective).q))
+
+        sol = ck.solve(ROBOT, poses, objective)
+        assert list(np.asarray(sol.ok)) == [True, True, True, False]
+        g = np.asarray(jax.grad(scalar)(jnp.zeros((4, 3))))
+        assert np.all(np.isfinite(g)), (objective, g)
+        assert np.all(g[3] == 0)
+
+
 def test_solve_batch_shapes_one_pose_and_float32():
     T = random_poses(ROBOT, 6, seed=27)
     flat = ck.solve(ROBOT, T)
