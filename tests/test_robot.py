@@ -103,3 +103,41 @@ def test_robot_works_under_jit_and_grad():
 
     # Hanging straight down at q = 0 in the paper's convention: z = d1 - d3 - d5 - d7.
     assert jax.jit(jax.grad(reach_height))(0.33) == pytest.approx(-1.0)
+
+
+def _central_difference(fn, robot, field, h=1e-6):
+    """d fn(robot) / d robot.<field> (a scalar field) by central differences."""
+    x = float(getattr(robot, field))
+    up, down = robot.replace(**{field: x + h}), robot.replace(**{field: x - h})
+    return (float(fn(up)) - float(fn(down))) / (2 * h)
+
+
+def test_gradients_with_respect_to_the_robot_match_finite_differences():
+    # jax.grad with respect to a Robot gives a Robot of derivatives (its cotangent is not
+    # checked as a robot: d1 = 0 there is no link length): fk, ik, solve and track.
+    robot = ck.IIWA14
+    q = random_q(robot, 2, seed=40)
+    T = np.asarray(ck.fk(robot, q))
+    path = ck.paper.curvilinear(robot).path
+    calls = {
+        "fk": lambda r: jnp.sum(jnp.sin(ck.fk(r, q))),
+        "ik": lambda r: jnp.sum(jnp.sin(ck.ik(r, T, 0.3, 1).q)),
+        "solve": lambda r: jnp.sum(jnp.sin(ck.solve(r, T).q)),
+        "track": lambda r: jnp.sum(jnp.sin(ck.track(r, path, steps=51).q[-1])),
+    }
+    for name, fn in calls.items():
+        g = jax.grad(fn)(robot)
+        assert isinstance(g, ck.Robot) and g.name == robot.name
+        assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(g)), name
+        for field in ("d3", "d5") if name in ("solve", "track") else ("d1", "d3", "d5", "d7"):
+            fd = _central_difference(fn, robot, field)
+            assert float(getattr(g, field)) == pytest.approx(fd, rel=1e-5, abs=1e-7), (name, field)
+    # and the tool: the flange offset along z moves every pose by the same amount
+    g = jax.grad(calls["fk"])(robot)
+    tool = np.asarray(robot.tool)
+    h = 1e-6
+    shifted = [
+        robot.replace(tool=tool + s * h * np.eye(4)[2][:, None] * np.eye(4)[3]) for s in (1, -1)
+    ]
+    fd = (float(calls["fk"](shifted[0])) - float(calls["fk"](shifted[1]))) / (2 * h)
+    assert float(np.asarray(g.tool)[2, 3]) == pytest.approx(fd, rel=1e-6)

@@ -39,7 +39,6 @@ _SHAPES = {
 }
 
 
-@jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True, eq=False)
 class Robot:
     """A 7-DOF SRS arm without offsets, as a pytree (every field but `name` is a leaf).
@@ -58,8 +57,10 @@ class Robot:
         name: a label, static (not a leaf).
 
     Leaves may carry leading batch axes (a batch of robots, e.g. for `jax.vmap`). Concrete
-    values are checked on construction and raise `ValueError` naming the bad field; traced
-    values are not checked.
+    values are checked on construction (and by `replace`) and raise `ValueError` naming the
+    bad field; traced values are not checked, nor a robot that JAX rebuilds from leaves
+    (tangents and cotangents: `jax.grad` with respect to a robot gives a `Robot` of
+    derivatives, e.g. for calibration).
     """
 
     d1: jax.Array | np.ndarray | float
@@ -96,6 +97,28 @@ class Robot:
     def replace(self, **changes) -> Robot:
         """A copy with some fields changed (checked like the constructor)."""
         return dataclasses.replace(self, **changes)
+
+
+def _leaves_with_keys(robot: Robot):
+    return [(jax.tree_util.GetAttrKey(f), getattr(robot, f)) for f in _ARRAY_FIELDS], robot.name
+
+
+def _leaves(robot: Robot):
+    return [getattr(robot, f) for f in _ARRAY_FIELDS], robot.name
+
+
+def _rebuilt(name: str, leaves) -> Robot:
+    """A robot rebuilt by JAX (tracers, tangents, cotangents, converted leaves): as it is,
+    without the constructor's checks, which are for the numbers a user gives (a cotangent's
+    `d1` of 0 is no link length)."""
+    robot = object.__new__(Robot)
+    for field, leaf in zip(_ARRAY_FIELDS, leaves, strict=True):
+        object.__setattr__(robot, field, leaf)
+    object.__setattr__(robot, "name", name)
+    return robot
+
+
+jax.tree_util.register_pytree_with_keys(Robot, _leaves_with_keys, _rebuilt, _leaves)
 
 
 def batch_shape(robot: Robot) -> tuple[int, ...]:
