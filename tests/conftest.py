@@ -49,7 +49,7 @@ def pytest_configure(config):
 SECONDS = {
     "test_solve.py": 330,
     "test_tracking.py": 310,
-    "test_sharding.py": 280,
+    "test_sharding.py": 320,
     "test_notebooks.py": 270,
     "test_swivel.py": 200,
     "test_analytic.py": 180,

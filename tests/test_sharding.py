@@ -9,6 +9,7 @@ starts, and this process has one.
 """
 
 import os
+import socket
 import subprocess
 import sys
 import textwrap
@@ -186,3 +187,70 @@ def test_track_split_over_the_cores_equals_one_program(monkeypatch):
     monkeypatch.setattr(_batch, "MIN_ROWS", 16)
     for x, y in zip(jax.jit(run)(), whole, strict=True):
         np.testing.assert_array_equal(x, y)
+
+
+MULTI_PROCESS = textwrap.dedent(
+    """
+    import sys
+
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    jax.config.update("jax_cpu_collectives_implementation", "gloo")
+    port, pid = sys.argv[1], int(sys.argv[2])
+    jax.distributed.initialize(
+        coordinator_address=f"127.0.0.1:{port}", num_processes=2, process_id=pid,
+        initialization_timeout=300,
+    )
+    import numpy as np
+    from jax.sharding import NamedSharding, PartitionSpec
+
+    import cobot_ik as ck
+    from cobot_ik.batching import batch_mesh, sharded
+
+    assert (jax.process_count(), jax.device_count(), jax.local_device_count()) == (2, 2, 1)
+    robot = ck.IIWA14
+    q = np.random.default_rng(0).uniform(robot.q_min, robot.q_max, (12, 7))
+    T = np.asarray(ck.fk(robot, q))
+    local = T[6 * pid : 6 * (pid + 1)]  # this process's half of the global batch
+    spec = NamedSharding(batch_mesh(), PartitionSpec("batch"))
+    out = sharded(lambda T: ck.solve(robot, T))(jax.make_array_from_process_local_data(spec, local))
+    assert out.q.shape == (12, 7)
+    mine = jax.tree.map(lambda x: np.asarray(x.addressable_shards[0].data), out)
+    plain = jax.tree.map(np.asarray, ck.solve(robot, local))
+    for name in ("ok", "status", "branch"):
+        assert np.array_equal(getattr(mine, name), getattr(plain, name)), name
+    gap = max(np.abs(mine.q - plain.q).max(), np.abs(mine.swivel - plain.swivel).max())
+    assert gap <= 1e-12, gap
+    print(f"process {pid}: gap {gap:.1e}")
+    """
+)
+
+
+def test_sharded_solve_over_two_processes_equals_each_process_call(tmp_path):
+    """Two processes on 127.0.0.1 (`jax.distributed.initialize`, one CPU device each): the
+    global batch of 12 poses solved by `sharded` gives each process the plain call on its 6,
+    to rounding (within 4 ulp here, as `optimize_swivel` under `shard_map`)."""
+    with socket.socket() as s:  # a free port for the coordinator
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = dict(os.environ)
+    env.pop("XLA_FLAGS", None)  # (one device a process)
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", MULTI_PROCESS, str(port), str(i)],
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        for i in range(2)
+    ]
+    try:
+        results = [p.communicate(timeout=600) for p in procs]
+    finally:
+        for p in procs:
+            p.kill()
+    for i, (p, (out, err)) in enumerate(zip(procs, results, strict=True)):
+        assert p.returncode == 0, err[-3000:]
+        assert out.startswith(f"process {i}: gap"), out

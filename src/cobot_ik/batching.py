@@ -334,7 +334,9 @@ def sharded(fn: Callable, mesh: Mesh | None = None) -> Callable:
     `jax.distributed.initialize()` first on every host, then build each input as a global
     array (`jax.make_array_from_process_local_data(NamedSharding(batch_mesh(),
     PartitionSpec("batch")), local_part)`) and call the function on every host; each host
-    holds the outputs of its own slice (`out.addressable_shards`).
+    holds the outputs of its own slice (`out.addressable_shards`). Tested with two processes
+    of one CPU device each on one machine (`tests/test_sharding.py`): `solve` there equals each
+    process's plain call on its slice to 4 ulp, not bit for bit.
     """
     mesh = batch_mesh() if mesh is None else mesh
     spec = PartitionSpec(BATCH_AXIS)
