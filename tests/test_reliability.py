@@ -7,6 +7,7 @@ import stat
 import subprocess
 import sys
 import textwrap
+import time
 
 import jax
 import numpy as np
@@ -188,18 +189,27 @@ def test_a_replaced_output_keeps_its_permissions(folder, capsys):
     assert out.read_text().startswith("q1,")
 
 
-def test_sigterm_while_writing_leaves_neither_output_nor_temporary_file(folder, capsys):
-    def terminated_while_writing(f, array):  # (np.save, interrupted halfway)
-        f.write(b"\x93NUMPY half")
-        os.kill(os.getpid(), signal.SIGTERM)
-
-    with pytest.MonkeyPatch.context() as m:
-        m.setattr(np, "save", terminated_while_writing)
-        code = main(["solve", "poses.npy", "--swivel", "0", "-o", "out.npy"])
-    assert code == 128 + signal.SIGTERM
-    assert "terminated" in capsys.readouterr().err
-    assert sorted(p.name for p in folder.iterdir()) == ["poses.npy"]
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL  # (restored)
+def test_sigterm_while_writing_leaves_neither_output_nor_temporary_file(tmp_path):
+    # The command streams its output into a temporary file while it solves; SIGTERM then
+    # (here as soon as the file appears) ends it with 143 and removes the file.
+    q = np.random.default_rng(3).uniform(-1.0, 1.0, (20_000, 7))
+    np.save(tmp_path / "poses.npy", np.asarray(ck.fk(ck.IIWA14, q)))
+    command = [sys.executable, "-m", "cobot_ik.cli", "solve", "poses.npy", "--robot", "iiwa14"]
+    command += ["--swivel", "0", "--chunk", "16", "-o", "out.npy"]
+    proc = subprocess.Popen(command, cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+    try:
+        for _ in range(6000):  # (up to a minute)
+            if any(p.name.endswith(".tmp") for p in tmp_path.iterdir()) or proc.poll() is not None:
+                break
+            time.sleep(0.01)
+        assert proc.poll() is None, "the command ended before its output was being written"
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert err.strip() == "cobot-ik: terminated"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["poses.npy"]
 
 
 def test_a_robot_file_nested_too_deeply_is_one_line(folder, capsys):
@@ -217,3 +227,37 @@ def test_version_and_every_command_has_a_description(capsys):
             main([command, "--help"])
         text = capsys.readouterr().out
         assert len(text.split("\n\n")[1].split()) > 10, text  # a paragraph after the usage
+
+
+PEAK = textwrap.dedent(
+    """
+    import runpy, sys
+
+    sys.argv = ["cobot-ik", *sys.argv[1:]]
+    try:
+        runpy.run_module("cobot_ik.cli", run_name="__main__")
+    finally:  # the peak resident memory of this program (ru_maxrss would count the parent's)
+        status = open("/proc/self/status").read()
+        print(status.split("VmHWM:")[1].split()[0], file=sys.stderr)  # KiB
+    """
+)
+
+
+def test_solving_a_npy_file_streams_it_in_flat_memory(tmp_path):
+    # The poses are read, solved and written a chunk at a time: 80 times more poses (100 MB of
+    # input, 45 MB of joints out; 175 MB more when they were held) take no more memory than a
+    # chunk, to the noise of the peak (some 20 MB here).
+    peaks = {}
+    for n in (10_000, 800_000):
+        q = np.random.default_rng(4).uniform(-1.0, 1.0, (n, 7))
+        np.save(tmp_path / "poses.npy", np.asarray(ck.fk(ck.IIWA14, q)))
+        del q
+        args = ["solve", "poses.npy", "--robot", "iiwa14", "--swivel", "0", "--chunk", "8192"]
+        res = subprocess.run(
+            [sys.executable, "-c", PEAK, *args, "-o", "out.npy"],
+            cwd=tmp_path, capture_output=True, text=True, timeout=600,
+        )  # fmt: skip
+        assert res.returncode == 0, res.stderr
+        peaks[n] = int(res.stderr.split()[-1]) / 1024  # MiB
+        assert np.load(tmp_path / "out.npy", mmap_mode="r").shape == (n, 7)
+    assert peaks[800_000] - peaks[10_000] < 50, peaks

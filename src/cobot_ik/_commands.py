@@ -32,18 +32,25 @@ def _progress(args, **bar) -> dict | bool:
     return {"file": sys.stderr, "delay": 0.0 if args.progress else 1.0, **bar}
 
 
-def _status_summary(ok, status) -> str:
-    import numpy as np
+class _Tally:
+    """The poses solved so far: how many, how many ok, and the failed ones by status flag."""
 
-    from .status import Status
+    def __init__(self):
+        from .status import Status
 
-    failed = ~np.asarray(ok)
-    counts = [
-        f"{flag.name} {int(np.sum((status[failed] & int(flag)) != 0))}"
-        for flag in Status
-        if flag and np.any(status[failed] & int(flag))
-    ]
-    return f"{int(failed.sum())} not ok" + (f" ({', '.join(counts)})" if counts else "")
+        self.n, self.ok, self.flags = 0, 0, {flag: 0 for flag in Status if flag}
+
+    def add(self, ok, status) -> None:
+        import numpy as np
+
+        failed = ~np.asarray(ok)
+        self.n, self.ok = self.n + len(failed), self.ok + int(np.sum(~failed))
+        for flag in self.flags:
+            self.flags[flag] += int(np.sum((np.asarray(status)[failed] & int(flag)) != 0))
+
+    def summary(self) -> str:
+        counts = [f"{flag.name} {k}" for flag, k in self.flags.items() if k]
+        return f"{self.n - self.ok} not ok" + (f" ({', '.join(counts)})" if counts else "")
 
 
 def run_solve(args) -> int:
@@ -87,15 +94,22 @@ def run_solve(args) -> int:
         chunk, what = args.chunk or SOLVE_CHUNK, f"solve by the {args.objective} objective"
     bar = _progress(args, desc="cobot-ik solve", unit="pose")
     inputs = (T,) if seeds is None else (T, seeds)
-    sol = solve_in_chunks(fn, *inputs, chunk=chunk, progress=bar)
-    if args.swivel is not None:
-        swivels, branches = np.full(n, theta), np.full(n, branch, np.int32)
-    else:
-        swivels, branches = np.pi - np.mod(np.pi - sol.swivel, 2 * np.pi), sol.branch  # (-π, π]
-    written = _write.write_solutions(out, sol.q, sol.ok, sol.status, swivels, branches)
+    tally = _Tally()
+    # The poses are read, solved and written a chunk at a time: memory is flat in their number.
+    with _write.SolutionStream(out, n) as stream:
+
+        def save(start: int, sol) -> None:
+            if args.swivel is not None:
+                swivels, branches = np.full(len(sol.q), theta), np.full(len(sol.q), branch)
+            else:  # (wrapped into (-π, π])
+                swivels, branches = np.pi - np.mod(np.pi - sol.swivel, 2 * np.pi), sol.branch
+            stream.write(start, sol.q, sol.ok, sol.status, swivels, branches)
+            tally.add(sol.ok, sol.status)
+
+        solve_in_chunks(fn, *inputs, chunk=chunk, progress=bar, out=save)
     print(
-        f"cobot-ik solve: {n} poses of the {robot.name} arm, {what}: {int(np.sum(sol.ok))} ok,"
-        f" {_status_summary(sol.ok, sol.status)}; wrote {', '.join(map(str, written))}"
+        f"cobot-ik solve: {n} poses of the {robot.name} arm, {what}: {tally.ok} ok,"
+        f" {tally.summary()}; wrote {', '.join(map(str, stream.paths))}"
     )
     return 0
 

@@ -39,13 +39,15 @@ class InputError(ValueError):
 # --- checks -------------------------------------------------------------------------------------
 
 
-def check_poses(T: np.ndarray, where: str, rows: np.ndarray | None = None) -> np.ndarray:
+def check_poses(
+    T: np.ndarray, where: str, rows: np.ndarray | None = None, first: int = 0
+) -> np.ndarray:
     """`T` as float64 `(N, 4, 4)`, checked: finite rigid transforms (the tolerance of the
     solvers, 1e-6 on |RᵀR - I| and on the last row, det R > 0). `rows`, if given, are the file
-    lines of the poses, for the messages; otherwise poses are named by index `T[i]`."""
+    lines of the poses, for the messages; otherwise poses are named by index `T[first + i]`."""
 
     def name(i: int) -> str:
-        return f"line {rows[i]}" if rows is not None else f"T[{i}]"
+        return f"line {rows[i]}" if rows is not None else f"T[{first + i}]"
 
     if T.ndim != 3 or T.shape[1:] != (4, 4):
         raise InputError(f"{where}: poses must have shape (N, 4, 4), got {T.shape}.")
@@ -274,27 +276,64 @@ def _float_array(a, where: str) -> np.ndarray:
 # --- public readers -----------------------------------------------------------------------------
 
 
-def read_poses(path: str) -> np.ndarray:
-    """Poses `(N, 4, 4)` float64 (m) from a .npy or .csv file, checked."""
+class CheckedRows:
+    """The rows of a `.npy` file read and checked a slice at a time (`rows[a:b]`, float64),
+    so that a file of any length is solved in flat memory (`solve_in_chunks`); its header is
+    read and checked on opening. `shape`, `dtype` and `len` are those of the rows given."""
+
+    def __init__(self, path: Path, core: tuple[int, ...], check):
+        from .batching import NpyReader
+
+        with open(path, "rb") as f:
+            if f.read(6) != b"\x93NUMPY":
+                raise InputError(f"{path}: not a NumPy .npy file (no NumPy header).")
+        try:
+            self._reader = NpyReader(path)
+        except ValueError as err:
+            raise InputError(f"{path}: cannot read it as .npy: {err}") from None
+        shape, dtype = self._reader.shape, self._reader.dtype
+        if len(shape) != 1 + len(core) or shape[1:] != core:
+            want = ", ".join(["N", *map(str, core)])
+            raise InputError(f"{path} must hold an array of shape ({want}), got {shape}.")
+        if dtype.kind not in "iuf":
+            raise InputError(f"{path} must hold real numbers, got {dtype}.")
+        self.path, self.shape, self.dtype, self._check = path, shape, np.dtype(np.float64), check
+
+    def __len__(self) -> int:
+        return self.shape[0]
+
+    def __getitem__(self, index: slice) -> np.ndarray:
+        start = index.indices(len(self))[0]
+        return self._check(self._reader[index].astype(np.float64), start)
+
+
+def read_poses(path: str) -> np.ndarray | CheckedRows:
+    """Poses `(N, 4, 4)` float64 (m), checked: from a .csv file, an array; from a .npy file,
+    its `CheckedRows` (read a chunk at a time)."""
     p, ext = _existing(path, (".npy", ".csv"), "poses")
     if ext == ".npy":
-        a = _load(p)
-        return check_poses(_float_array(a, str(p)), str(p))
+        return CheckedRows(p, (4, 4), lambda T, first: check_poses(T, str(p), first=first))
     cols, rows = _csv_table(p, POSITION_COLUMNS)
     return check_poses(_poses_of_columns(p, cols, rows), str(p), rows)
 
 
-def read_joints(path: str, n: int) -> np.ndarray:
+def read_joints(path: str, n: int) -> CheckedRows:
     """Joint angles `(n, 7)` float64 (rad) from a .npy file (the seeds of `cobot-ik solve
-    --seed`), checked: the shape, one row per pose, finite."""
+    --seed`), read a chunk at a time and checked: the shape, one row per pose, finite."""
     p, _ = _existing(path, (".npy",), "seeds")
-    q = _float_array(_load(p), str(p))
-    if q.shape != (n, 7):
-        raise InputError(f"{p}: seeds must have shape ({n}, 7), one row per pose; got {q.shape}.")
-    bad = ~np.isfinite(q).all(axis=1)
-    if bad.any():
-        raise InputError(f"{p}: row {int(np.argmax(bad))} is not finite.")
-    return q
+
+    def finite(q: np.ndarray, first: int) -> np.ndarray:
+        bad = ~np.isfinite(q).all(axis=1)
+        if bad.any():
+            raise InputError(f"{p}: row {first + int(np.argmax(bad))} is not finite.")
+        return q
+
+    seeds = CheckedRows(p, (7,), finite)
+    if len(seeds) != n:
+        raise InputError(
+            f"{p}: seeds must have shape ({n}, 7), one row per pose; got {seeds.shape}."
+        )
+    return seeds
 
 
 def read_path(path: str) -> tuple[np.ndarray, np.ndarray]:

@@ -8,6 +8,7 @@ a half-written file, nor the temporary one. A replaced file keeps its permission
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import os
 import stat
@@ -26,32 +27,47 @@ def _umask() -> int:
     return mask
 
 
-def write_atomically(writers: dict[Path, Callable]) -> None:
-    """Write several files all or nothing (as far as the file system allows): each
-    `writer(file)` writes into a temporary file (binary) in its target's directory; only when
-    all succeeded are they renamed over their targets."""
+@contextlib.contextmanager
+def atomic_files(paths):
+    """Open a temporary file (binary) in each target's directory and yield them by target;
+    only when the block ends without error are they all flushed, synced and renamed over
+    their targets (as far as the file system allows, all or nothing). A replaced file keeps
+    its permissions; on any error or signal the temporary files are removed."""
     temps: dict[Path, str] = {}
+    files: dict[Path, object] = {}
     default_mode = 0o666 & ~_umask()
-    path = next(iter(writers))
+    path = next(iter(paths))
     try:
-        for path, write in writers.items():
-            # A file replaced keeps its permissions (a 0600 file stays private).
-            mode = stat.S_IMODE(path.stat().st_mode) if path.is_file() else default_mode
+        for path in paths:
             fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
             temps[path] = tmp
-            with os.fdopen(fd, "wb") as f:
-                write(f)
-                f.flush()
-                os.fsync(f.fileno())
-            os.chmod(tmp, mode)
+            files[path] = os.fdopen(fd, "wb")
+        yield files
+        for path, f in files.items():
+            f.flush()
+            os.fsync(f.fileno())
+            f.close()
+            # A file replaced keeps its permissions (a 0600 file stays private).
+            mode = stat.S_IMODE(path.stat().st_mode) if path.is_file() else default_mode
+            os.chmod(temps[path], mode)
         for path, tmp in temps.items():
             os.replace(tmp, path)
     except OSError as err:
         raise InputError(f"cannot write {path}: {err.strerror or err}.") from None
     finally:
+        for f in files.values():
+            f.close()
         for tmp in temps.values():
             if os.path.exists(tmp):
                 os.unlink(tmp)
+
+
+def write_atomically(writers: dict[Path, Callable]) -> None:
+    """Write several files all or nothing (`atomic_files`): each `writer(file)` writes into
+    its target's temporary file (binary)."""
+    with atomic_files(list(writers)) as files:
+        for path, write in writers.items():
+            write(files[path])
 
 
 def _csv_writer(columns: dict[str, np.ndarray], integer: set[str]):
@@ -64,11 +80,16 @@ def _csv_writer(columns: dict[str, np.ndarray], integer: set[str]):
 
     def write(f) -> None:
         f.write((",".join(names) + "\n").encode())
-        rows = zip(*data, strict=True)
-        while block := list(itertools.islice(rows, 65_536)):
-            f.write("".join(",".join(map(repr, row)) + "\n" for row in block).encode())
+        _csv_rows(f, data)
 
     return write
+
+
+def _csv_rows(f, data: list[list]) -> None:
+    """Rows of the columns `data` (lists of Python numbers), written as `repr`s."""
+    rows = zip(*data, strict=True)
+    while block := list(itertools.islice(rows, 65_536)):
+        f.write("".join(",".join(map(repr, row)) + "\n" for row in block).encode())
 
 
 def status_path(out: Path) -> Path:
@@ -82,22 +103,56 @@ STATUS_DTYPE = np.dtype(
 """The per-pose record of `<name>.status.npy`."""
 
 
-def write_solutions(out: Path, q, ok, status, swivel, branch) -> list[Path]:
-    """Joint solutions `q (N, 7)` with `ok`, `status`, `swivel`, `branch` `(N,)` to a .npy
-    (+ `<name>.status.npy`) or .csv file; returns the paths written."""
-    n = len(q)
-    if out.suffix.lower() == ".npy":
-        record = np.empty(n, STATUS_DTYPE)
-        record["ok"], record["status"] = ok, status
-        record["swivel"], record["branch"] = swivel, branch
+class SolutionStream:
+    """Joint solutions of `n` poses written chunk by chunk (memory flat in `n`), into the
+    same files as `write_solutions`, atomically: `with SolutionStream(out, n) as stream:
+    stream.write(start, q, ok, status, swivel, branch)` for consecutive chunks; the files
+    replace their targets when the block ends without error. `paths`: the files written."""
+
+    def __init__(self, out: Path, n: int):
+        self.out, self.n, self.written = out, n, 0
+        self.npy = out.suffix.lower() == ".npy"
+        self.paths = [out, status_path(out)] if self.npy else [out]
+
+    def __enter__(self):
+        self._context = atomic_files(self.paths)
+        self._files = self._context.__enter__()
+        if self.npy:
+            shapes = ((np.float64, (self.n, 7)), (STATUS_DTYPE, (self.n,)))
+            for path, (dtype, shape) in zip(self.paths, shapes, strict=True):
+                descr = np.lib.format.dtype_to_descr(np.dtype(dtype))
+                header = {"descr": descr, "fortran_order": False, "shape": shape}
+                np.lib.format.write_array_header_1_0(self._files[path], header)
+        else:
+            names = [f"q{i + 1}" for i in range(7)] + ["ok", "status", "swivel", "branch"]
+            self._files[self.out].write((",".join(names) + "\n").encode())
+        return self
+
+    def write(self, start: int, q, ok, status, swivel, branch) -> None:
+        if start != self.written:
+            raise ValueError(f"chunks must come in order: {start} after {self.written} rows.")
         q = np.asarray(q, np.float64)
-        writers = {out: lambda f: np.save(f, q), status_path(out): lambda f: np.save(f, record)}
-    else:
-        columns = {f"q{i + 1}": q[:, i] for i in range(7)}
-        columns.update(ok=np.asarray(ok, np.int64), status=status, swivel=swivel, branch=branch)
-        writers = {out: _csv_writer(columns, {"ok", "status", "branch"})}
-    write_atomically(writers)
-    return list(writers)
+        self.written += len(q)
+        if self.npy:
+            record = np.empty(len(q), STATUS_DTYPE)
+            record["ok"], record["status"] = ok, status
+            record["swivel"], record["branch"] = swivel, branch
+            q_file, record_file = (self._files[p] for p in self.paths)
+            q_file.write(np.ascontiguousarray(q).tobytes())
+            record_file.write(record.tobytes())
+        else:
+            columns = [q[:, i].tolist() for i in range(7)]
+            columns += [np.asarray(x, np.int64).tolist() for x in (ok, status)]
+            columns += [np.asarray(swivel, np.float64).tolist()]
+            columns += [np.asarray(branch, np.int64).tolist()]
+            _csv_rows(self._files[self.out], columns)
+
+    def __exit__(self, kind, value, traceback):
+        if kind is None and self.written != self.n:
+            short = ValueError(f"{self.written} of {self.n} solutions written.")
+            self._context.__exit__(ValueError, short, None)  # (removes the temporary files)
+            raise short
+        return self._context.__exit__(kind, value, traceback)
 
 
 TRACK_CSV_COLUMNS = ("position_error", "rotation_error", "wrist_error", "manipulability")
