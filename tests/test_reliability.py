@@ -261,3 +261,9 @@ def test_solving_a_npy_file_streams_it_in_flat_memory(tmp_path):
         peaks[n] = int(res.stderr.split()[-1]) / 1024  # MiB
         assert np.load(tmp_path / "out.npy", mmap_mode="r").shape == (n, 7)
     assert peaks[800_000] - peaks[10_000] < 50, peaks
+
+
+def test_the_command_refuses_a_swivel_angle_beyond_range_instead_of_writing_nan(folder, capsys):
+    assert main(["solve", "poses.npy", "--swivel", "1e30", "-o", "o.npy"]) == 1
+    assert "swivel must be finite and within" in _one_error_line(capsys)
+    assert not (folder / "o.npy").exists()
