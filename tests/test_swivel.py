@@ -7,7 +7,7 @@ import pytest
 
 import cobot_ik as ck
 
-from helpers import random_poses, reference_minimum
+from helpers import random_poses, random_q, reference_minimum
 
 ROBOT = ck.IIWA14
 
@@ -106,3 +106,32 @@ def test_profile_keeps_a_paper_path_inside_the_limits():
     dt = float(profile.times[1] - profile.times[0])
     fd = (q[2:] - q[:-2]) / (2 * dt)
     np.testing.assert_allclose(np.asarray(profile.q_dot)[1:-1], fd, atol=0.02)
+
+
+def test_gradients_of_the_optimum_are_finite_at_an_interval_end_home_and_out_of_reach():
+    # One batch: a pose whose nearest feasible configuration to a reference is on an end of
+    # its feasible interval (the reference: the pose's own joints half a turn round the
+    # circle), the home pose (stretched upright, singular) and a pose out of reach.
+    q = np.concatenate([random_q(ROBOT, 40, seed=5)[:1], np.zeros((1, 7))])
+    T = np.array(ck.fk(ROBOT, q))
+    branch = np.asarray(ck.branch_of(ROBOT, q))
+    turned = np.asarray(ck.swivel_of(ROBOT, q)) + np.pi * np.array([1, 0])
+    reference = np.asarray(ck.ik(ROBOT, T, turned, branch).q)
+    far = T[0].copy()
+    far[:3, 3] *= 5.0
+    T = jnp.asarray(np.concatenate([T, far[None]]))
+    branch, reference = np.append(branch, 0), np.concatenate([reference, q[:1]])
+    objective = ck.objectives.Nearest(reference)
+    out = ck.optimize_swivel(ROBOT, T, objective, branch=branch)
+    assert list(np.asarray(out.ok)) == [True, True, False]
+    iv = ck.feasible_swivel(ROBOT, T[0], int(branch[0]))
+    ends = np.asarray(iv.lo)[np.asarray(iv.valid)], np.asarray(iv.hi)[np.asarray(iv.valid)]
+    gap = np.abs((float(out.swivel[0]) - np.concatenate(ends) + np.pi) % (2 * np.pi) - np.pi)
+    assert gap.min() < 1e-9  # (the optimum is on an interval end)
+
+    def scalar(p):
+        moved = T.at[:, :3, 3].add(p)
+        return jnp.sum(jnp.sin(ck.optimize_swivel(ROBOT, moved, objective, branch=branch).q))
+
+    g = np.asarray(jax.grad(scalar)(jnp.zeros((3, 3))))
+    assert np.all(np.isfinite(g)) and np.all(g[2] == 0)
