@@ -47,24 +47,26 @@ def pytest_configure(config):
 
 
 SECONDS = {
-    "test_solve.py": 330,
-    "test_tracking.py": 310,
+    "test_tracking.py": 350,
+    "test_notebooks.py": 340,
     "test_sharding.py": 320,
-    "test_notebooks.py": 270,
+    "test_solve.py": 320,
     "test_swivel.py": 200,
-    "test_analytic.py": 180,
-    "test_cli.py": 110,
-    "test_feasible.py": 90,
-    "test_closed_form.py": 80,
+    "test_robot.py": 115,
+    "test_analytic.py": 110,
+    "test_feasible.py": 105,
+    "test_cli.py": 90,
+    "test_closed_form.py": 60,
     "test_reliability.py": 45,
-    "test_objectives.py": 70,
-    "test_trajectory.py": 55,
-    "test_kinematics.py": 40,
-    "test_batching.py": 35,
+    "test_objectives.py": 40,
+    "test_trajectory.py": 30,
+    "test_readme.py": 25,
+    "test_kinematics.py": 20,
+    "test_batching.py": 15,
 }
-"""About how long each test file takes on one of two workers (2026-12-20, a fresh cache): the
-heaviest run first (see `pytest_collection_modifyitems`). Only the order matters; files not
-named here come last."""
+"""About how long each test file takes on one of two workers (2026-12-20, a fresh cache; from
+`--durations`): the heaviest run first (see `pytest_collection_modifyitems`). Only the order
+matters; files not named here come last."""
 
 
 def pytest_collection_modifyitems(config, items):
