@@ -13,6 +13,10 @@ The path protocol, what `track` needs of a path (the library's `LinePath`, `ArcP
   broadcast, flattened and padded field by field, tracked lane-aligned (each path's result bit
   for bit that of the path alone) and cut into parts on the CPU's cores: the speed of the
   library's own paths. A path without it is tracked as it is, in one program;
+- optionally `core_shapes`: a class attribute mapping fields to their core sizes (a tuple, None
+  for a free size), e.g. `{"p_start": (3,)}`; `track` then refuses a field of another size
+  (`check_path`: also batch shapes that do not broadcast, NaN in a concrete field, and a
+  duration that is not positive);
 - optionally `frame_rate(t) -> ((R_cols, p), (R_cols_dot, p_dot))`: the pose as struct of arrays
   (rotation columns and position, each entry an array of the batch shape) and its time
   derivative, in closed form. Without it the tracker differentiates `pose` in `t` by
