@@ -45,8 +45,9 @@ class _Tally:
 
         failed = ~np.asarray(ok)
         self.n, self.ok = self.n + len(failed), self.ok + int(np.sum(~failed))
+        status = np.asarray(status)[failed]
         for flag in self.flags:
-            self.flags[flag] += int(np.sum((np.asarray(status)[failed] & int(flag)) != 0))
+            self.flags[flag] += int(np.sum((status & int(flag)) != 0))
 
     def summary(self) -> str:
         counts = [f"{flag.name} {k}" for flag, k in self.flags.items() if k]

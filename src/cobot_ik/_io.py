@@ -254,11 +254,17 @@ def _poses_of_columns(path: Path, cols: dict[str, np.ndarray], rows: np.ndarray)
 # --- NumPy files --------------------------------------------------------------------------------
 
 
-def _load(path: Path):
+def _numpy_header(path: Path, npz: bool = True) -> None:
+    """Raise `InputError` unless `path` starts like a .npy (or, with `npz`, an .npz) file."""
     with open(path, "rb") as f:
         magic = f.read(6)
-    if not (magic == b"\x93NUMPY" or magic[:4] == b"PK\x03\x04"):
-        raise InputError(f"{path}: not a NumPy .npy or .npz file (no NumPy header).")
+    if not (magic == b"\x93NUMPY" or (npz and magic[:4] == b"PK\x03\x04")):
+        kind = "a NumPy .npy or .npz" if npz else "a NumPy .npy"
+        raise InputError(f"{path}: not {kind} file (no NumPy header).")
+
+
+def _load(path: Path):
+    _numpy_header(path)
     try:
         return np.load(path, allow_pickle=False)
     except Exception as err:  # np.load raises ValueError, OSError, EOFError, BadZipFile, ...
@@ -284,9 +290,7 @@ class CheckedRows:
     def __init__(self, path: Path, core: tuple[int, ...], check):
         from .batching import NpyReader
 
-        with open(path, "rb") as f:
-            if f.read(6) != b"\x93NUMPY":
-                raise InputError(f"{path}: not a NumPy .npy file (no NumPy header).")
+        _numpy_header(path, npz=False)
         try:
             self._reader = NpyReader(path)
         except ValueError as err:
