@@ -50,11 +50,31 @@ def test_iiwa_manufacturer_limits():
         np.testing.assert_allclose(np.degrees(preset.q_min), -deg)
 
 
+def test_iiwa_velocity_limits_from_the_data_sheet():
+    deg_s = {
+        "iiwa7": [98, 98, 100, 130, 140, 180, 180],
+        "iiwa14": [85, 85, 100, 75, 130, 135, 135],
+    }
+    for preset in (ck.IIWA7, ck.IIWA14):
+        assert np.asarray(preset.qd_max).dtype == np.float64
+        np.testing.assert_allclose(np.degrees(preset.qd_max), deg_s[preset.name], rtol=1e-15)
+
+
 def test_paper_arm_is_table_1():
     r = ck.PAPER_ARM
     assert (float(r.d1), float(r.d3), float(r.d5), float(r.d7)) == (0.28, 0.33, 0.32, 0.10)
     np.testing.assert_array_equal(r.q_max, np.full(7, np.pi))
     np.testing.assert_array_equal(r.q_min, np.full(7, -np.pi))
+    np.testing.assert_array_equal(r.qd_max, np.full(7, np.inf))  # (no velocity limits)
+
+
+def test_velocity_limits_may_be_inf_and_survive_conversions():
+    r = ck.PAPER_ARM.replace(qd_max=np.array([1.0, 2.0, np.inf, 3.0, np.inf, 4.0, 5.0]))
+    assert np.isinf(r.qd_max[2]) and float(r.qd_max[0]) == 1.0
+    for dtype in (jnp.float32, jnp.float64):
+        np.testing.assert_array_equal(r.astype(dtype).qd_max, r.qd_max)
+    robots = r.replace(qd_max=np.full((3, 7), 2.0))  # (a batch of robots)
+    assert robots.qd_max.shape == (3, 7)
 
 
 def test_presets_keep_float64_precision():
@@ -75,16 +95,21 @@ def test_presets_keep_float64_precision():
         ({"base": np.diag([1.0, 1.0, -1.0, 1.0])}, "base"),
         ({"tool": 2 * np.eye(4)}, "tool"),
         ({"tool": np.eye(3)}, "tool"),
+        ({"qd_max": np.zeros(7)}, "qd_max"),
+        ({"qd_max": np.full(7, -1.0)}, "qd_max"),
+        ({"qd_max": np.full(7, np.nan)}, "qd_max"),
+        ({"qd_max": np.ones(6)}, "qd_max"),
     ],
 )
 def test_bad_robot_raises_naming_the_field(changes, field):
-    with pytest.raises(ValueError, match=field):
+    with pytest.raises(ValueError, match=field) as err:
         ck.PAPER_ARM.replace(**changes)
+    assert "\n" not in str(err.value)
 
 
 def test_robot_is_a_pytree_and_batches():
     leaves, treedef = jax.tree.flatten(ck.IIWA14)
-    assert len(leaves) == 10
+    assert len(leaves) == 11
     rebuilt = jax.tree.unflatten(treedef, leaves)
     assert rebuilt.name == "iiwa14"
     # A batch of three robots of different lengths, vmapped through fk.
@@ -112,10 +137,16 @@ def _central_difference(fn, robot, field, h=1e-6):
     return (float(fn(up)) - float(fn(down))) / (2 * h)
 
 
+def _track_loss(res):
+    return jnp.sum(jnp.sin(res.q[-1])) + jnp.sum(res.speed_ratio)
+
+
 def test_gradients_with_respect_to_the_robot_match_finite_differences():
     # jax.grad with respect to a Robot gives a Robot of derivatives (its cotangent is not
-    # checked as a robot: d1 = 0 there is no link length): fk, ik, solve and track.
-    robot = ck.IIWA14
+    # checked as a robot: d1 = 0 there is no link length): fk, ik, solve and track. The iiwa 14
+    # with the velocity limits of joints 2, 4 and 6 removed (inf): their derivatives are 0.
+    unlimited = np.arange(7) % 2 == 1
+    robot = ck.IIWA14.replace(qd_max=np.where(unlimited, np.inf, ck.IIWA14.qd_max))
     q = random_q(robot, 2, seed=40)
     T = np.asarray(ck.fk(robot, q))
     path = ck.paper.curvilinear(robot).path
@@ -123,12 +154,15 @@ def test_gradients_with_respect_to_the_robot_match_finite_differences():
         "fk": lambda r: jnp.sum(jnp.sin(ck.fk(r, q))),
         "ik": lambda r: jnp.sum(jnp.sin(ck.ik(r, T, 0.3, 1).q)),
         "solve": lambda r: jnp.sum(jnp.sin(ck.solve(r, T).q)),
-        "track": lambda r: jnp.sum(jnp.sin(ck.track(r, path, steps=51).q[-1])),
+        "track": lambda r: _track_loss(ck.track(r, path, steps=51)),
     }
+    grads = {}
     for name, fn in calls.items():
-        g = jax.grad(fn)(robot)
+        g = grads[name] = jax.grad(fn)(robot)
         assert isinstance(g, ck.Robot) and g.name == robot.name
         assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(g)), name
+        if name != "track":  # (the joint angles do not depend on the velocity limits)
+            np.testing.assert_array_equal(g.qd_max, 0.0)
         for field in ("d3", "d5") if name in ("solve", "track") else ("d1", "d3", "d5", "d7"):
             fd = _central_difference(fn, robot, field)
             assert float(getattr(g, field)) == pytest.approx(fd, rel=1e-5, abs=1e-7), (name, field)
@@ -141,3 +175,13 @@ def test_gradients_with_respect_to_the_robot_match_finite_differences():
     ]
     fd = (float(calls["fk"](shifted[0])) - float(calls["fk"](shifted[1]))) / (2 * h)
     assert float(np.asarray(g.tool)[2, 3]) == pytest.approx(fd, rel=1e-6)
+    # and the velocity limits, through track's speed ratio: joint 7 turns fastest for its
+    # limit at every step but the first (at rest); the unlimited joints' derivatives are 0.
+    g = np.asarray(grads["track"].qd_max)
+    np.testing.assert_array_equal(g[unlimited], 0.0)
+    assert np.abs(g[:6]).max() < 1e-9
+    h = 1e-6 * float(robot.qd_max[6])
+    shifted = [robot.replace(qd_max=robot.qd_max + s * h * np.eye(7)[6]) for s in (1, -1)]
+    traced = jax.jit(calls["track"])  # (one compilation for both)
+    fd = (float(traced(shifted[0])) - float(traced(shifted[1]))) / (2 * h)
+    assert float(g[6]) < 0 and float(g[6]) == pytest.approx(fd, rel=1e-5)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import cobot_ik as ck
-from cobot_ik import _srs, paper
+from cobot_ik import _batch, _srs, paper
 from cobot_ik.integrators import INTEGRATORS
 
 from helpers import UserLine, random_q
@@ -40,6 +40,33 @@ def test_paper_paths_within_the_papers_error(experiment):
     fd = np.diff(np.asarray(rk4.q), axis=0) / exp.dt
     mid = 0.5 * (np.asarray(rk4.qd)[1:] + np.asarray(rk4.qd)[:-1])
     np.testing.assert_allclose(fd, mid, atol=2e-5)
+    # The paper's arm has no velocity limits: every speed ratio is 0.
+    assert euler.speed_ratio.shape == (3001,)
+    np.testing.assert_array_equal(euler.speed_ratio, 0.0)
+    np.testing.assert_array_equal(rk4.speed_ratio, 0.0)
+
+
+def test_speed_ratio_is_the_largest_joint_speed_over_its_limit():
+    # The iiwa 14 (data-sheet velocity limits) on the paper's arc run ten times as fast (0.3 s),
+    # so that joints turn faster than their limits: one path, a batch of 64 run in two parts
+    # on the cores, and the full-Jacobian baseline, each against NumPy from qd and qd_max.
+    exp = paper.curvilinear(ck.IIWA14)
+    fast = dataclasses.replace(exp, path=exp.path.replace(duration=np.asarray(0.3)))
+    limits = np.asarray(ck.IIWA14.qd_max)
+    results = {
+        "alone": fast.run(),
+        "batch": fast.perturbed(2 * _batch.MIN_ROWS).run(),
+        "full": fast.run(method="full"),
+    }
+    for name, res in results.items():
+        qd = np.asarray(res.qd)
+        want = np.max(np.abs(qd) / limits, axis=-1)
+        assert res.speed_ratio.shape == qd.shape[:-1] and res.speed_ratio.dtype == qd.dtype
+        np.testing.assert_allclose(res.speed_ratio, want, rtol=1e-15, atol=0, err_msg=name)
+        assert want.max() > 1.0, name  # (the fast arc asks more than the limits)
+    # The batch's nominal path (entry 0) is the path alone (up to rounding).
+    alone, first = results["alone"].speed_ratio, results["batch"].speed_ratio[0]
+    np.testing.assert_allclose(first, alone, rtol=0, atol=1e-9)
 
 
 def test_through_the_shoulder_singularity():

@@ -13,14 +13,28 @@ import numpy as np
 from ._io import InputError
 from .robot import PRESETS, Robot
 
-ROBOT_KEYS = ("name", "d1", "d3", "d5", "d7", "q_min", "q_max", "sign", "offset", "base", "tool")
+ROBOT_KEYS = (
+    "name",
+    "d1",
+    "d3",
+    "d5",
+    "d7",
+    "q_min",
+    "q_max",
+    "sign",
+    "offset",
+    "base",
+    "tool",
+    "qd_max",
+)
 _FIELD_SHAPES = {"d1": (), "d3": (), "d5": (), "d7": (), "base": (4, 4), "tool": (4, 4)}
 
 
 def load_robot(spec: str) -> Robot:
     """A preset (`paper`, `iiwa7`, `iiwa14`) or a robot read from a .toml or .json file of
     the `Robot` fields: d1, d3, d5, d7 (m, required), q_min, q_max, sign, offset (7 numbers
-    each, rad), base, tool (4 x 4), name."""
+    each, rad), base, tool (4 x 4), qd_max (7 positive numbers, rad/s; TOML's `inf` for a
+    joint without a limit, the only key that takes it; omitted: no limits), name."""
     if spec.lower() in PRESETS:
         return PRESETS[spec.lower()]
     p = Path(spec)
@@ -60,6 +74,9 @@ def load_robot(spec: str) -> Robot:
                 raise InputError(f"robot file {spec}: name must be a string.")
             fields[key] = value
             continue
+        if key == "qd_max":
+            fields[key] = _speeds(value, f"robot file {spec}: {key}")
+            continue
         shape = _FIELD_SHAPES.get(key, (7,))
         fields[key] = _numbers(value, shape, f"robot file {spec}: {key}")
     fields.setdefault("name", p.stem)
@@ -81,3 +98,16 @@ def _numbers(value, shape: tuple[int, ...], where: str):
         want = "a finite number" if not shape else f"{' x '.join(map(str, shape))} finite numbers"
         raise InputError(f"{where} must be {want}, got {value!r}.")
     return float(value) if not shape else np.asarray(value, dtype=np.float64)
+
+
+def _speeds(value, where: str) -> np.ndarray:
+    """7 positive numbers (inf allowed: no limit; NaN not), as float64."""
+
+    def ok(x) -> bool:
+        return isinstance(x, int | float) and not isinstance(x, bool) and x > 0  # (NaN fails)
+
+    if not (isinstance(value, list) and len(value) == 7 and all(map(ok, value))):
+        raise InputError(
+            f"{where} must be 7 positive numbers (rad/s; inf for no limit), got {value!r}."
+        )
+    return np.asarray(value, dtype=np.float64)

@@ -24,7 +24,19 @@ from . import _checks
 
 __all__ = ["IIWA7", "IIWA14", "PAPER_ARM", "Robot"]
 
-_ARRAY_FIELDS = ("d1", "d3", "d5", "d7", "q_min", "q_max", "sign", "offset", "base", "tool")
+_ARRAY_FIELDS = (
+    "d1",
+    "d3",
+    "d5",
+    "d7",
+    "q_min",
+    "q_max",
+    "sign",
+    "offset",
+    "base",
+    "tool",
+    "qd_max",
+)
 _SHAPES = {
     "d1": (),
     "d3": (),
@@ -36,6 +48,7 @@ _SHAPES = {
     "offset": (7,),
     "base": (4, 4),
     "tool": (4, 4),
+    "qd_max": (7,),
 }
 
 
@@ -54,6 +67,10 @@ class Robot:
             angles onto the paper's DH angles. `sign` entries are ±1. Defaults 1 and 0.
         base, tool: rigid transforms, shape `(4, 4)`, with
             `T = base · T_paper(theta_dh) · tool`. Defaults identity.
+        qd_max: joint velocity limits, shape `(7,)`, rad/s, each > 0; `inf` for a joint
+            without one. Default inf (no limits). The iiwa presets carry the axis speeds of
+            KUKA's LBR iiwa specification (see `IIWA14`). Reported by `track` (`speed_ratio`)
+            and respected by `optimize_profile`.
         name: a label, static (not a leaf).
 
     Leaves may carry leading batch axes (a batch of robots, e.g. for `jax.vmap`). Concrete
@@ -73,6 +90,7 @@ class Robot:
     offset: jax.Array | np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(7))
     base: jax.Array | np.ndarray = dataclasses.field(default_factory=lambda: np.eye(4))
     tool: jax.Array | np.ndarray = dataclasses.field(default_factory=lambda: np.eye(4))
+    qd_max: jax.Array | np.ndarray = dataclasses.field(default_factory=lambda: np.full(7, np.inf))
     name: str = dataclasses.field(default="custom", metadata={"static": True})
 
     def __post_init__(self) -> None:
@@ -136,6 +154,12 @@ def _check_field(field: str, value: np.ndarray) -> None:
             f"Robot field {field!r} must have shape (..., {', '.join(map(str, shape))})"
             f" (leading batch axes allowed), got {value.shape}."
         )
+    if field == "qd_max":
+        if not np.all(value > 0):  # (NaN fails too; inf is no limit)
+            raise ValueError(
+                f"Robot field 'qd_max' must be positive (rad/s; inf for no limit), got {value}."
+            )
+        return
     if not np.all(np.isfinite(value)):
         raise ValueError(f"Robot field {field!r} must be finite, got {value}.")
     if field in ("d1", "d3", "d5", "d7") and np.any(value <= 0):
@@ -149,7 +173,8 @@ def _check_field(field: str, value: np.ndarray) -> None:
 _DEG = np.pi / 180.0
 
 PAPER_ARM = Robot(d1=0.28, d3=0.33, d5=0.32, d7=0.10, name="paper")
-"""The arm of the paper (Table 1). The paper gives no joint limits: ±π on every joint."""
+"""The arm of the paper (Table 1). The paper gives no joint limits: ±π on every joint, and no
+velocity limits (`qd_max` inf)."""
 
 # KUKA LBR iiwa: link lengths d_bs (base to shoulder), d_se (shoulder to elbow), d_ew (elbow to
 # wrist) and d_wf (wrist to flange), and the axis ranges A1..A7 = ±170, ±120, ±170, ±120, ±170,
@@ -161,6 +186,8 @@ PAPER_ARM = Robot(d1=0.28, d3=0.33, d5=0.32, d7=0.10, name="paper")
 # d = (d_bs, 0, d_se, 0, d_ew, 0, d_wf), a = 0, theta = q; it stands straight up at q = 0.
 # It equals the paper's chain with base = Rz(π), sign = (1, 1, 1, -1, 1, 1, 1) and
 # offset = (0, π, 0, 0, 0, 0, 0) (checked against that table in tests/test_robot.py).
+# The velocity limits A1..A7, from the axis data of the same specification: iiwa 7 98, 98, 100,
+# 130, 140, 180, 180 deg/s; iiwa 14 85, 85, 100, 75, 130, 135, 135 deg/s.
 _IIWA_LIMITS = np.array([170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 175.0]) * _DEG
 _IIWA_MAP = dict(
     q_min=-_IIWA_LIMITS,
@@ -170,11 +197,20 @@ _IIWA_MAP = dict(
     base=np.diag([-1.0, -1.0, 1.0, 1.0]),  # Rz(π), exactly
 )
 
-IIWA7 = Robot(d1=0.340, d3=0.400, d5=0.400, d7=0.126, name="iiwa7", **_IIWA_MAP)
-"""KUKA LBR iiwa 7 R800, in the robot's own joint convention (q = 0: straight up)."""
+_IIWA7_SPEEDS = np.array([98.0, 98.0, 100.0, 130.0, 140.0, 180.0, 180.0]) * _DEG
+_IIWA14_SPEEDS = np.array([85.0, 85.0, 100.0, 75.0, 130.0, 135.0, 135.0]) * _DEG
 
-IIWA14 = Robot(d1=0.360, d3=0.420, d5=0.400, d7=0.126, name="iiwa14", **_IIWA_MAP)
-"""KUKA LBR iiwa 14 R820, in the robot's own joint convention (q = 0: straight up)."""
+IIWA7 = Robot(
+    d1=0.340, d3=0.400, d5=0.400, d7=0.126, qd_max=_IIWA7_SPEEDS, name="iiwa7", **_IIWA_MAP
+)
+"""KUKA LBR iiwa 7 R800, in the robot's own joint convention (q = 0: straight up), with the
+data sheet's velocity limits (rad/s)."""
+
+IIWA14 = Robot(
+    d1=0.360, d3=0.420, d5=0.400, d7=0.126, qd_max=_IIWA14_SPEEDS, name="iiwa14", **_IIWA_MAP
+)
+"""KUKA LBR iiwa 14 R820, in the robot's own joint convention (q = 0: straight up), with the
+data sheet's velocity limits (rad/s)."""
 
 PRESETS: dict[str, Robot] = {"paper": PAPER_ARM, "iiwa7": IIWA7, "iiwa14": IIWA14}
 """The preset robots by the names the command line and robot files use (`--robot NAME`)."""

@@ -99,6 +99,10 @@ class TrackResult(NamedTuple):
             orientation, rad.
         manipulability: `(..., n)` w = sqrt(det(J5 J5ᵀ)), m³.
         damping: `(..., n)` k of eq. 19, m².
+        speed_ratio: `(..., n)` the largest `|q̇_i| / qd_max_i` over the 7 joints
+            (`Robot.qd_max`), dimensionless: above 1 a joint turns faster than its limit; 0
+            where the robot has no velocity limits (inf). The last field, so that code that
+            unpacks the others by position keeps working.
     """
 
     t: jax.Array
@@ -109,6 +113,7 @@ class TrackResult(NamedTuple):
     rotation_error: jax.Array
     manipulability: jax.Array
     damping: jax.Array
+    speed_ratio: jax.Array
 
 
 def _check_settings(dt, gain, eps0, w0, swivel, steps) -> None:
@@ -343,9 +348,16 @@ def _track_call(robot, constant, inputs, options: TrackOptions):
     return TrackResult(result.t, *(unflatten(x, batch) for x in result[1:]))
 
 
-def _scan_steps(step, carry, times, q0, keep) -> TrackResult:
+def _speed_ratio(qd: jax.Array, qd_max: jax.Array) -> jax.Array:
+    """`(..., n)` the largest `|qd_i| / qd_max_i` over the joints of `qd (..., n, 7)`, with
+    `qd_max (..., 7)` (rad/s, inf: no limit, a ratio of 0)."""
+    return jnp.max(jnp.abs(qd) / qd_max[..., None, :], axis=-1)
+
+
+def _scan_steps(step, carry, times, q0, keep, qd_max) -> TrackResult:
     """`lax.scan` of `step(carry, t) -> (carry, (q, qd, *scalars))` over `times`, into a
-    `TrackResult` whose batch is the first `keep` rows of `q0`'s (all of them if None).
+    `TrackResult` whose batch is the first `keep` rows of `q0`'s (all of them if None), with
+    the speed ratio of `qd` to `qd_max (..., 7)`.
 
     With a batch, q and qd are written at every step into buffers of the result's layout
     `(..., n, 7)`, the carry of the loop, updated in place: stacking the scan's `(n, ...)`
@@ -379,7 +391,7 @@ def _scan_steps(step, carry, times, q0, keep) -> TrackResult:
     (_, buffers), outs = jax.lax.scan(body, (carry, buffers), (jnp.arange(steps), times))
     q, qd, *scalars = (*buffers, *outs) if batch else (stack(outs[0]), stack(outs[1]), *outs[2:])
     scalars = (jnp.moveaxis(jnp.broadcast_to(x, (steps, *batch)), 0, -1)[rows] for x in scalars)
-    return TrackResult(times, q, qd, *scalars)
+    return TrackResult(times, q, qd, *scalars, _speed_ratio(qd, qd_max))
 
 
 @functools.partial(jax.jit, static_argnames=("options", "keep"))
@@ -391,4 +403,4 @@ def _run(robot, path, q0, gains: Gains, options: TrackOptions, keep):
     law = METHODS[options.method]
     integrator = INTEGRATORS[options.integrator]
     step = law.make_step(robot, path, gains, options.null_space, integrator, options.dt)
-    return _scan_steps(step, law.start(q0), times, q0, keep)
+    return _scan_steps(step, law.start(q0), times, q0, keep, robot.qd_max)
