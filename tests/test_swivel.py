@@ -106,6 +106,27 @@ def test_profile_keeps_a_paper_path_inside_the_limits():
     dt = float(profile.times[1] - profile.times[0])
     fd = (q[2:] - q[:-2]) / (2 * dt)
     np.testing.assert_allclose(np.asarray(profile.q_dot)[1:-1], fd, atol=0.02)
+    # By default the speed term holds each joint to the robot's qd_max (the iiwa 14's data
+    # sheet: 1.3-2.4 rad/s); this path asks more of joints 1, 3 and 7 than that. Without limits
+    # (inf, as the paper's arm has) they turn faster past them; the same program runs (traced).
+    limits = np.asarray(ROBOT.qd_max)
+
+    def excess(p):
+        ratio = np.abs(np.asarray(p.q_dot)) / limits
+        return ratio.max(), np.mean(np.sum(np.maximum(ratio - 1, 0) ** 2, -1))
+
+    free = ck.optimize_profile(ROBOT, path, branch=4, max_speed=np.inf)
+    assert np.all(np.asarray(free.ok))
+    (worst, mean), (worst_free, mean_free) = excess(profile), excess(free)
+    assert worst_free > 1.3 and worst < worst_free - 0.2 and mean < 0.5 * mean_free
+    # A number or 7 of them override the robot's; one number is the same as 7 equal ones.
+    one = ck.optimize_profile(ROBOT, path, branch=4, max_speed=2.5)
+    seven = ck.optimize_profile(ROBOT, path, branch=4, max_speed=np.full(7, 2.5))
+    np.testing.assert_array_equal(one.q, seven.q)
+    assert np.abs(np.asarray(one.q_dot)).max() > limits.max()
+    for bad in (0.0, np.nan, -1.0, np.ones(6)):
+        with pytest.raises(ValueError, match="max_speed must be a positive number or 7"):
+            ck.optimize_profile(ROBOT, path, branch=4, max_speed=bad)
 
 
 def test_gradients_of_the_optimum_are_finite_at_an_interval_end_home_and_out_of_reach():

@@ -5,13 +5,15 @@ spaced times (C², so the joint trajectory `q(t) = ik(robot, path.pose(t), θ(t)
 C² wherever the IK is regular). The knot values minimise, over `samples` equally spaced times,
 
     J = mean_t objective(q(t)) + barrier_weight · mean_t LimitBarrier(margin)(q(t))
-        + velocity_weight · mean_t |q̇(t)|² + 100 · mean_t Σ_i max(|q̇_i(t)| - max_speed, 0)²
+        + velocity_weight · mean_t |q̇(t)|² + 100 · mean_t Σ_i max(|q̇_i(t)| - qd_max_i, 0)²
 
 with q̇ exact by forward-mode autodiff in time (the path and the spline are both
-differentiated), by `steps` of an optax optimizer (Adam by default). The start is found
-globally: the best path through a grid of 72 swivel angles at `4 (knots - 1) + 1` stage times
-(dynamic programming, with the squared joint displacement between stages as the cost of a
-move, and moves faster than `max_speed` excluded), fitted by the spline.
+differentiated) and qd_max_i joint i's velocity limit (rad/s): the robot's `Robot.qd_max` by
+default, or `max_speed`; a joint without a limit (inf) has no speed term. The knots are found
+by `steps` of an optax optimizer (Adam by default). The start is found globally: the best path
+through a grid of 72 swivel angles at `4 (knots - 1) + 1` stage times (dynamic programming,
+with the squared joint displacement between stages as the cost of a move, and moves at which a
+joint turns faster than its limit excluded), fitted by the spline.
 
 The result is the joint trajectory to compare with the DLS tracker's null-space resolution
 (`track(..., null_space=JointLimitAvoidance(...))`) on the same path.
@@ -69,7 +71,7 @@ _GRID = 72  # swivel angles of the dynamic-programming start (5° apart)
 _MOVES = 4  # grid steps the start may move per stage, each way
 _STAGES_PER_KNOT = 4  # stages of the dynamic programme per spline interval
 _INFEASIBLE = 1e3  # node cost of an infeasible grid point in the start
-_SPEED_WEIGHT = 100.0  # s²/rad², on the squared excess of a joint speed over max_speed
+_SPEED_WEIGHT = 100.0  # s²/rad², on the squared excess of a joint speed over its limit
 
 
 def _spline_at(knot_times, values, t):
@@ -84,8 +86,8 @@ def _grid_path(robot, path, branch, objective, barrier, times, barrier_weight, m
     """`(S,)` a continuous swivel path over a grid at the stage `times`: the minimum over grid
     paths (moving at most `_MOVES` grid steps per stage) of
     Σ_t [objective + barrier + infeasibility](q_t) + Σ_t |q_t - q_{t-1}|² / Δt, by dynamic
-    programming (Viterbi); a move at which a joint
-    turns faster than `max_speed` costs as much as an infeasible point."""
+    programming (Viterbi); a move at which a joint turns faster than its limit (`max_speed`,
+    `(7,)` rad/s, inf: none) costs as much as an infeasible point."""
     ring = jnp.linspace(-jnp.pi, jnp.pi, _GRID, endpoint=False, dtype=times.dtype)
     poses = jax.vmap(path.pose)(times)
     sol = ik_one_branch(robot, poses[:, None], ring[None, :], branch)
@@ -122,6 +124,7 @@ def _profile(robot, path, branch, dynamic, key, knots, samples, steps, weights, 
     margin, barrier_weight, velocity_weight, max_speed = weights
     dtype = jnp.result_type(float)
     robot = robot.astype(dtype)
+    max_speed = jnp.asarray(max_speed, dtype)  # (7,) rad/s, inf where a joint has no limit
     duration = jnp.asarray(path.duration, dtype)
     knot_times = jnp.linspace(0.0, 1.0, knots, dtype=dtype) * duration
     times = jnp.linspace(0.0, 1.0, samples, dtype=dtype) * duration
@@ -174,6 +177,23 @@ def _profile(robot, path, branch, dynamic, key, knots, samples, steps, weights, 
 _profile_jit = jax.jit(_profile, static_argnums=(2, 4, 5, 6, 7, 9))
 
 
+def _speed_limits(value, name: str):
+    """`value` (a number or 7, rad/s, each > 0, inf allowed) as a `(7,)` array; checked where
+    it is concrete (a one-line `ValueError`)."""
+    if isinstance(value, jax.core.Tracer):
+        return jnp.broadcast_to(value, (7,))
+    try:
+        limits = np.broadcast_to(np.asarray(value, dtype=np.float64), (7,))
+    except (TypeError, ValueError):
+        limits = None
+    if limits is None or not np.all(limits > 0):  # (NaN fails too)
+        raise ValueError(
+            f"{name} must be a positive number or 7 of them (rad/s; inf for no limit),"
+            f" got {' '.join(str(value).split())}."
+        )
+    return np.array(limits)
+
+
 @functools.lru_cache(maxsize=8)
 def _default_profile_optimizer(steps: int) -> optax.GradientTransformation:
     return optax.adam(optax.cosine_decay_schedule(0.01, max(steps, 1)))
@@ -191,7 +211,7 @@ def optimize_profile(
     margin: float = 0.1,
     barrier_weight: float = 10.0,
     velocity_weight: float = 0.01,
-    max_speed: float = 2.5,
+    max_speed=None,
     optimizer: optax.GradientTransformation | None = None,
 ) -> SwivelProfile:
     """A smooth swivel profile θ(t) for `path` and the joint trajectory it gives (module doc).
@@ -210,9 +230,13 @@ def optimize_profile(
         margin: of the `LimitBarrier` term, a fraction of each joint's half range.
         barrier_weight: weight of that barrier (dimensionless).
         velocity_weight: weight of the mean squared joint speed, s²/rad².
-        max_speed: joint speed (rad/s) above which a penalty of weight 100 s²/rad² on the
-            squared excess applies (the iiwa's joints are rated 1.3-2.4 rad/s). The start never
-            moves a joint faster than this between samples, where it can avoid it.
+        max_speed: the joint velocity limits (rad/s) above which a penalty of weight
+            100 s²/rad² on the squared excess applies: None (default) for the robot's
+            per-joint `qd_max` (the iiwa presets': 1.3-3.1 rad/s, from the data sheet; inf,
+            the paper arm's, is no limit and no penalty), or a number or `(7,)` array, > 0
+            (inf allowed), in its place. The start never moves a joint faster than its limit
+            between stages, where it can avoid it. An array (traced): other limits do not
+            compile anew.
         optimizer: an optax transformation on the `(knots,)` vector; default Adam, learning
             rate 0.01 rad cosine-decayed over `steps`.
 
@@ -228,7 +252,11 @@ def optimize_profile(
         raise ValueError("optimize_profile takes one path (a scalar duration); vmap for more.")
     optimizer = _default_profile_optimizer(steps) if optimizer is None else optimizer
     dynamic, key = split_objective(objective)
-    weights = (float(margin), float(barrier_weight), float(velocity_weight), float(max_speed))
+    if max_speed is None:
+        limits = _speed_limits(robot.qd_max, "the robot's qd_max")
+    else:
+        limits = _speed_limits(max_speed, "max_speed")
+    weights = (float(margin), float(barrier_weight), float(velocity_weight), limits)
     return _profile_jit(
         robot,
         path,
