@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 import cobot_ik as ck
-from cobot_ik import _write
+from cobot_ik import _commands, _write
 from cobot_ik.cli import main
 
 from helpers import angle_error, random_q
@@ -103,6 +103,9 @@ def _inputs(d: Path) -> dict:
     (d / "iiwa14.toml").write_text(
         TOML_IIWA14.format(q_min=fmt(ROBOT.q_min), q_max=fmt(ROBOT.q_max), pi=repr(float(np.pi)))
     )
+    # and with the preset's velocity limits but for joint 1, which has none (TOML's inf)
+    speeds = "qd_max = [inf, " + fmt(ROBOT.qd_max[1:])[1:] + "\n"
+    (d / "iiwa14_speeds.toml").write_text((d / "iiwa14.toml").read_text() + speeds)
 
     np.save(d / "poses_solve.npy", T_solve)
     np.save(d / "seeds.npy", q_solve)  # the configurations themselves: the nearest is each one
@@ -145,6 +148,9 @@ def _bad_inputs(d: Path) -> None:
     (d / "no_d7.toml").write_text("d1 = 0.3\nd3 = 0.4\nd5 = 0.4\n")
     (d / "negative.toml").write_text("d1 = 0.3\nd3 = -0.4\nd5 = 0.4\nd7 = 0.1\n")
     (d / "limits.json").write_text('{"d1": 0.3, "d3": 0.4, "d5": 0.4, "d7": 0.1, "q_min": [0]}')
+    (d / "speeds.json").write_text(
+        '{"d1": 0.3, "d3": 0.4, "d5": 0.4, "d7": 0.1, "qd_max": [1, 1, 1, 1, 1, 1, 0]}'
+    )
     (d / "no_t.csv").write_text("x,y,z,phi,theta,psi\n0.5,0,0.5,0,1,0\n0.5,0,0.6,0,1,0\n")
     (d / "times.csv").write_text(
         "t,x,y,z,phi,theta,psi\n0,0.5,0,0.5,0,1,0\n1,0.5,0,0.6,0,1,0\n1,0.5,0,0.7,0,1,0\n"
@@ -211,6 +217,8 @@ BAD_IN_PROCESS = [
     ("robot-list", ["solve", "poses.npy", "--robot", "list.json", "-o", "p.npy"], 1, "a list"),
     ("empty-file", ["solve", "empty.csv", "-o", "p.npy"], 1, "empty file"),
     ("npz-one-array", ["track", "one_array.npz", "-o", "p.npz"], 1, "not an .npz archive"),
+    ("robot-speeds", ["solve", "poses.npy", "--robot", "speeds.json", "-o", "p.npy"], 1,
+     "qd_max must be 7 positive numbers (rad/s; inf for no limit), got [1, 1, 1, 1, 1, 1, 0]"),
     ("no-output", ["solve", "poses.npy"], 2, "-o/--out"),
     ("no-command", [], 2, "required"),
 ]  # fmt: skip
@@ -224,6 +232,8 @@ GOOD = {
                   "-o", "any.npy"],
     "track": ["track", "path.csv", "--robot", "iiwa14", "--swivel", str(SWIVEL),
               "--branch", str(BRANCH), "--chunk", "150", "-o", "track.npz"],
+    "track-csv": ["track", "path.csv", "--robot", "iiwa14_speeds.toml", "--swivel", str(SWIVEL),
+                  "--branch", str(BRANCH), "-o", "track.csv"],
     "ik-npy": ["solve", "poses.npy", "--robot", "iiwa14", "--swivel", str(SWIVEL),
                "--branch", str(BRANCH), "-o", "ik.npy"],
     "ik-euler": ["solve", "poses_euler.csv", "--robot", "iiwa14", "--swivel", str(SWIVEL),
@@ -420,6 +430,43 @@ def test_track(runs, work):
         np.testing.assert_allclose(fields[name], np.asarray(getattr(ref, name)), atol=1e-9)
     assert fields["position_error"].max() < 1e-5
     assert fields["rotation_error"].max() < 1e-9
+    # The report names the worst joint speed over the limit (the preset's), and its joint.
+    ratio = np.abs(fields["qd"]) / np.asarray(ROBOT.qd_max)
+    np.testing.assert_allclose(fields["speed_ratio"], ratio.max(-1), rtol=1e-15, atol=0)
+    joint = np.unravel_index(np.argmax(ratio), ratio.shape)[1] + 1
+    assert f"worst joint speed {ratio.max():.2f} x the limit of joint {joint};" in res.stdout
+
+
+def test_track_csv_with_the_velocity_limits_of_a_robot_file(runs, work):
+    """A robot file's qd_max (joint 1 without a limit: TOML's inf) in the report and in the
+    speed_ratio column of the .csv output, whose other columns are those of `ck.track`."""
+    d, data = work
+    t, T = data["t_path"], data["T_path"]
+    ref = ck.track(ROBOT, ck.SampledPath.from_poses(t - t[0], T), swivel=SWIVEL, branch=BRANCH)
+    res = _ok(runs, "track-csv")
+    with open(d / "track.csv") as f:
+        header = f.readline().strip().split(",")
+    assert header == ["t", *(f"q{i + 1}" for i in range(7)), *_write.TRACK_CSV_COLUMNS]
+    table = np.loadtxt(d / "track.csv", delimiter=",", skiprows=1)
+    columns = dict(zip(header, table.T, strict=True))
+    np.testing.assert_allclose(table[:, 1:8], ref.q, atol=1e-9)
+    for name in ("position_error", "wrist_error", "manipulability"):
+        np.testing.assert_allclose(columns[name], getattr(ref, name), atol=1e-9)
+    limits = np.concatenate([[np.inf], np.asarray(ROBOT.qd_max)[1:]])
+    ratio = np.abs(np.asarray(ref.qd)) / limits
+    np.testing.assert_allclose(columns["speed_ratio"], ratio.max(-1), rtol=1e-9, atol=1e-12)
+    joint = np.unravel_index(np.argmax(ratio), ratio.shape)[1] + 1
+    assert joint != 1
+    assert f"worst joint speed {ratio.max():.2f} x the limit of joint {joint};" in res.stdout
+
+
+def test_the_worst_joint_speed_of_the_report():
+    qd = np.zeros((3, 7))
+    qd[1, 3] = -3.0  # joint 4, 1.5 x its limit of 2 rad/s
+    qd[2, 0] = 5.0  # joint 1, but it has no limit
+    limits = np.array([np.inf, 2, 2, 2, 2, 2, 2])
+    assert _commands._worst_speed(qd, limits) == "worst joint speed 1.50 x the limit of joint 4"
+    assert _commands._worst_speed(qd, np.full(7, np.inf)) == "no velocity limits"
 
 
 # --- help and files -----------------------------------------------------------------------------

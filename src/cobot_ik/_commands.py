@@ -214,9 +214,24 @@ def run_track(args) -> int:
     print(
         f"cobot-ik track: {len(t)} samples over {t[-1] - t[0]:g} s, {steps} steps of {args.dt:g}"
         f" s, the {robot.name} arm: position error max {fields['position_error'].max():.2e} m,"
-        f" rotation error max {fields['rotation_error'].max():.2e} rad; wrote {out}"
+        f" rotation error max {fields['rotation_error'].max():.2e} rad,"
+        f" {_worst_speed(fields['qd'], robot.qd_max)}; wrote {out}"
     )
     return 0
+
+
+def _worst_speed(qd, qd_max) -> str:
+    """The largest `|q̇_i| / qd_max_i` over the steps and joints of `qd (..., 7)` (rad/s) and
+    its joint (1..7), as the track report says it: "worst joint speed 1.37 x the limit of
+    joint 4", or "no velocity limits"."""
+    import numpy as np
+
+    qd_max = np.asarray(qd_max, np.float64)
+    if np.all(np.isinf(qd_max)):
+        return "no velocity limits"
+    ratio = np.abs(np.asarray(qd, np.float64)).reshape(-1, 7) / qd_max
+    worst = np.unravel_index(np.argmax(np.where(np.isnan(ratio), np.inf, ratio)), ratio.shape)
+    return f"worst joint speed {ratio[worst]:.2f} x the limit of joint {worst[1] + 1}"
 
 
 # --- the parser ---------------------------------------------------------------------------------

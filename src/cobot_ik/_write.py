@@ -155,7 +155,13 @@ class SolutionStream:
         return self._context.__exit__(kind, value, traceback)
 
 
-TRACK_CSV_COLUMNS = ("position_error", "rotation_error", "wrist_error", "manipulability")
+TRACK_CSV_COLUMNS = (
+    "position_error",
+    "rotation_error",
+    "wrist_error",
+    "manipulability",
+    "speed_ratio",
+)
 
 
 def write_track(out: Path, fields: dict[str, np.ndarray]) -> None:

@@ -89,9 +89,11 @@ The path starts at the first sample's time; the output keeps that time base.
 
 output (by the extension of OUT):
   .csv   columns t (s), q1..q7 (rad), position_error (m), rotation_error (rad),
-         wrist_error (m), manipulability (m³), one row per step.
+         wrist_error (m), manipulability (m³), speed_ratio, one row per step.
   .npz   the fields of cobot_ik.TrackResult: t (n,), q (n, 7), qd (n, 7), wrist_error,
-         position_error, rotation_error, manipulability, damping (n,).
+         position_error, rotation_error, manipulability, damping, speed_ratio (n,).
+speed_ratio is the largest |q̇_i| / qd_max_i over the joints (0 without velocity limits);
+the summary line gives the worst over the steps and its joint.
 
 The tracker starts from the analytic IK of the first pose at --swivel and --branch.
 
