@@ -5,7 +5,7 @@
 
 It runs in its own venv with the `peers` extra (eaik, pytracik, pytorch-kinematics and the CPU
 build of torch), not in `make test`. Every library gets the KUKA LBR iiwa 14 (`ck.IIWA14`):
-TRAC-IK and pytorch-kinematics read the URDF that `urdf.py` writes from the `Robot`; EAIK takes
+TRAC-IK and pytorch-kinematics read the URDF that `ck.descriptions.to_urdf` writes; EAIK takes
 the joint frames at q = 0 with joint 3 locked at q3 = 0, since it solves only chains of up to six
 joints. Before anything is timed, each library's forward kinematics must equal `ck.fk` on 20
 random configurations to 1e-9 m and 1e-9 rad (EAIK's with q3 = 0), else the run stops.
@@ -45,10 +45,11 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import cobot_ik as ck  # noqa: E402
+from cobot_ik._chain import robot_origins as joint_origins  # noqa: E402
+from cobot_ik.descriptions import to_urdf as robot_urdf  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
 from common import machine  # noqa: E402
-from urdf import joint_origins, robot_urdf  # noqa: E402
 
 try:
     import pytorch_kinematics as pk

@@ -1,6 +1,7 @@
 """cobot-ik: inverse kinematics of 7-DOF SRS arms (the KUKA LBR iiwa and the like) in JAX."""
 
 from . import closed_form as closed_form
+from . import descriptions as descriptions
 from . import objectives as objectives
 from . import paper as paper
 from .analytic import branch_of as branch_of

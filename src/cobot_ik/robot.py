@@ -116,6 +116,36 @@ class Robot:
         """A copy with some fields changed (checked like the constructor)."""
         return dataclasses.replace(self, **changes)
 
+    @classmethod
+    def from_urdf(
+        cls,
+        source,
+        *,
+        tip_link: str | None = None,
+        base_link: str | None = None,
+        tolerance: float = 1e-9,
+    ) -> Robot:
+        """The SRS arm of a URDF file (a path, or its text): `descriptions.read_urdf(...).robot`.
+
+        `tip_link` (default: the chain's last link) is the frame `fk` gives, `base_link`
+        (default: the root) the world; the joint angles, limits and velocity limits are the
+        file's. An arm that misses SRS by more than `tolerance` (m, rad) is refused with a
+        `ValueError` naming the joints; see `cobot_ik.descriptions`. Needs yourdfpy
+        (`pip install 'cobot-ik[urdf]'`).
+        """
+        from .descriptions import read_urdf
+
+        return read_urdf(source, tip_link=tip_link, base_link=base_link, tolerance=tolerance).robot
+
+    @classmethod
+    def from_mjcf(cls, source, *, tip: str | None = None, tolerance: float = 1e-9) -> Robot:
+        """The SRS arm of an MJCF (MuJoCo) file (a path, or its text):
+        `descriptions.read_mjcf(...).robot`, `tip` a site or body (default: the chain's last
+        body). Needs mujoco (`pip install 'cobot-ik[mjcf]'`)."""
+        from .descriptions import read_mjcf
+
+        return read_mjcf(source, tip=tip, tolerance=tolerance).robot
+
 
 def _leaves_with_keys(robot: Robot):
     return [(jax.tree_util.GetAttrKey(f), getattr(robot, f)) for f in _ARRAY_FIELDS], robot.name
