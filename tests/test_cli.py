@@ -107,6 +107,13 @@ def _inputs(d: Path) -> dict:
     speeds = "qd_max = [inf, " + fmt(ROBOT.qd_max[1:])[1:] + "\n"
     (d / "iiwa14_speeds.toml").write_text((d / "iiwa14.toml").read_text() + speeds)
 
+    # the robot as URDF and MJCF files, whose tips are the flange and 45 mm short of it
+    (d / "iiwa14.urdf").write_text(ck.descriptions.to_urdf(ROBOT))
+    short = np.eye(4)
+    short[2, 3] = -0.045
+    (d / "iiwa14_short.xml").write_text(ck.descriptions.to_mjcf(ROBOT.replace(tool=short)))
+    np.save(d / "poses_short.npy", T_ik @ short)
+
     np.save(d / "poses_solve.npy", T_solve)
     np.save(d / "seeds.npy", q_solve)  # the configurations themselves: the nearest is each one
     _write_csv(
@@ -162,6 +169,12 @@ def _bad_inputs(d: Path) -> None:
     np.save(d / "one_array.npy", np.zeros(3))
     (d / "one_array.npy").rename(d / "one_array.npz")
     (d / "one.csv").write_text("t,x,y,z,phi,theta,psi\n0,0.5,0,0.5,0,1,0\n")
+    offset = ROBOT.replace(base=np.eye(4))  # a 1 mm elbow offset: joint 4 moved off axis 3
+    text = ck.descriptions.to_urdf(offset)
+    head, _, tail = text.partition('<joint name="joint_4"')
+    origin = tail.index('xyz="') + len('xyz="')
+    tail = tail[:origin] + "0.001 " + tail[origin:].split(" ", 1)[1]
+    (d / "offset.urdf").write_text(head + '<joint name="joint_4"' + tail)
 
 
 # (name, arguments, exit status, a piece of the message): run as subprocesses, one or two
@@ -220,6 +233,18 @@ BAD_IN_PROCESS = [
     ("robot-speeds", ["solve", "poses.npy", "--robot", "speeds.json", "-o", "p.npy"], 1,
      "qd_max must be 7 positive numbers (rad/s; inf for no limit), got [1, 1, 1, 1, 1, 1, 0]"),
     ("no-output", ["solve", "poses.npy"], 2, "-o/--out"),
+    ("robot-not-srs", ["solve", "poses.npy", "--robot", "offset.urdf", "-o", "p.npy"], 1,
+     "joints 3 and 4 (joint_3, joint_4) are 0.001 m apart"),
+    ("robot-tip", ["solve", "poses.npy", "--robot", "iiwa14.urdf", "--tip", "x", "-o", "p.npy"],
+     1, "no link 'x' (tip_link)"),
+    ("robot-site", ["solve", "poses.npy", "--robot", "iiwa14_short.xml", "--tip", "x",
+     "-o", "p.npy"], 1, "no site or body 'x'"),
+    ("tip-preset", ["solve", "poses.npy", "--robot", "iiwa14", "--tip", "x", "-o", "p.npy"], 1,
+     "--tip and --tolerance apply to .urdf and .xml"),
+    ("robot-xml-missing", ["solve", "poses.npy", "--robot", "no.xml", "-o", "p.npy"], 1,
+     "robot file no.xml: no such file"),
+    ("tolerance", ["solve", "poses.npy", "--robot", "offset.urdf", "--tolerance", "-1",
+     "-o", "p.npy"], 2, "--tolerance"),
     ("no-command", [], 2, "required"),
 ]  # fmt: skip
 
@@ -240,6 +265,10 @@ GOOD = {
                  "--branch", str(BRANCH), "--chunk", "7", "--progress", "-o", "ik_euler.csv"],
     "ik-quat": ["solve", "poses_quat.csv", "--robot", "iiwa14.toml", "--swivel", str(SWIVEL),
                 "--branch", str(BRANCH), "-o", "ik_quat.npy"],
+    "ik-urdf": ["solve", "poses.npy", "--robot", "iiwa14.urdf", "--swivel", str(SWIVEL),
+                "--branch", str(BRANCH), "-o", "ik_urdf.npy"],
+    "ik-mjcf": ["solve", "poses_short.npy", "--robot", "iiwa14_short.xml", "--tip", "tool",
+                "--swivel", str(SWIVEL), "--branch", str(BRANCH), "-o", "ik_mjcf.npy"],
     "help-solve": ["solve", "--help"],
     "help-track": ["track", "--help"],
 }  # fmt: skip
@@ -348,6 +377,32 @@ def test_ik_round_trip_npy(runs, work):
     assert np.all(record["ok"]) and np.all(record["status"] & int(ck.FAILURE) == 0)
     assert np.all(record["swivel"] == SWIVEL) and np.all(record["branch"] == BRANCH)
     assert angle_error(q, data["q_ik"]).max() < 1e-9
+
+
+@pytest.mark.parametrize(("name", "out"), [("ik-urdf", "ik_urdf.npy"), ("ik-mjcf", "ik_mjcf.npy")])
+def test_ik_of_robot_files(runs, work, name, out):
+    """The iiwa as a URDF (tip: the flange) and an MJCF (tip: 45 mm short of it) gives the
+    preset's joint angles: the same branch numbers and swivel angles."""
+    d, data = work
+    assert "50 ok" in _ok(runs, name).stdout
+    assert angle_error(np.load(d / out), data["q_ik"]).max() < 1e-9
+
+
+def test_a_nearly_srs_robot_file_loads_with_a_warning(work, capsys, monkeypatch):
+    d, _ = work
+    monkeypatch.chdir(d)
+    args = ["solve", "poses.npy", "--robot", "offset.urdf", "--tolerance", "2e-3"]
+    assert main([*args, "--swivel", str(SWIVEL), "--branch", str(BRANCH), "-o", "near.npy"]) == 0
+    err = capsys.readouterr().err
+    assert err.startswith("cobot-ik: warning: URDF offset.urdf: not exactly SRS") and "mm" in err
+    assert len(err.splitlines()) == 1
+    # the angles reach the poses on the nearest SRS arm (the file's is 1 mm off it)
+    with pytest.warns(ck.descriptions.NearestSRSWarning):
+        robot = ck.Robot.from_urdf(d / "offset.urdf", tolerance=2e-3)
+    q, ok = np.load(d / "near.npy"), np.load(d / "near.status.npy")["ok"]
+    assert ok.sum() > N // 2
+    T = np.load(d / "poses.npy")
+    np.testing.assert_allclose(ck.fk(robot, q[ok]), T[ok], atol=1e-9)
 
 
 @pytest.mark.parametrize(

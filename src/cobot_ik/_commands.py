@@ -61,7 +61,7 @@ def run_solve(args) -> int:
     sidecar = [_write.status_path(Path(args.out))] if args.out.lower().endswith(".npy") else []
     inputs = (args.poses, args.seed, args.robot)
     out = _io.check_output(args.out, (".npy", ".csv"), inputs, also=sidecar)
-    robot = _robot_file.load_robot(args.robot)
+    robot = _robot_file.load_robot(args.robot, args.tip, args.tolerance)
     T = _io.read_poses(args.poses)
     seeds = None if args.seed is None else _io.read_joints(args.seed, len(T))
 
@@ -171,7 +171,7 @@ def run_track(args) -> int:
     from . import _io, _robot_file, _write
 
     out = _io.check_output(args.out, (".csv", ".npz"), (args.path, args.robot))
-    robot = _robot_file.load_robot(args.robot)
+    robot = _robot_file.load_robot(args.robot, args.tip, args.tolerance)
     t, T = _io.read_path(args.path)
 
     jax.config.update("jax_enable_x64", True)

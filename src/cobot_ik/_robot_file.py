@@ -1,11 +1,14 @@
-"""Robot files of the `cobot-ik` command: a preset by name, or a TOML or JSON file of the
-`Robot` fields, checked completely (`InputError` with one sentence naming the file and field)."""
+"""Robot files of the `cobot-ik` command: a preset by name, a URDF or MJCF file (through
+`descriptions`), or a TOML or JSON file of the `Robot` fields, checked completely (`InputError`
+with one sentence naming the file and field)."""
 
 from __future__ import annotations
 
 import json
 import math
+import sys
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -30,21 +33,29 @@ ROBOT_KEYS = (
 _FIELD_SHAPES = {"d1": (), "d3": (), "d5": (), "d7": (), "base": (4, 4), "tool": (4, 4)}
 
 
-def load_robot(spec: str) -> Robot:
-    """A preset (`paper`, `iiwa7`, `iiwa14`) or a robot read from a .toml or .json file of
-    the `Robot` fields: d1, d3, d5, d7 (m, required), q_min, q_max, sign, offset (7 numbers
-    each, rad), base, tool (4 x 4), qd_max (7 positive numbers, rad/s; TOML's `inf` for a
-    joint without a limit, the only key that takes it; omitted: no limits), name."""
+def load_robot(spec: str, tip: str | None = None, tolerance: float | None = None) -> Robot:
+    """A preset (`paper`, `iiwa7`, `iiwa14`), the arm of a URDF (`.urdf`) or MJCF (`.xml`) file
+    (`Robot.from_urdf` / `from_mjcf` with `tip` the tip link, site or body and `tolerance`), or
+    a robot read from a .toml or .json file of the `Robot` fields: d1, d3, d5, d7 (m,
+    required), q_min, q_max, sign, offset (7 numbers each, rad), base, tool (4 x 4), qd_max
+    (7 positive numbers, rad/s; TOML's `inf` for a joint without a limit, the only key that
+    takes it; omitted: no limits), name."""
+    p = Path(spec)
+    if p.suffix.lower() in (".urdf", ".xml"):
+        return _description(spec, p, tip, tolerance)
+    if tip is not None or tolerance is not None:
+        raise InputError("--tip and --tolerance apply to .urdf and .xml (MJCF) robot files.")
     if spec.lower() in PRESETS:
         return PRESETS[spec.lower()]
-    p = Path(spec)
     if p.suffix.lower() not in (".toml", ".json"):
         if p.is_file():
             raise InputError(
-                f"robot file {spec}: unknown extension {p.suffix!r}; use .toml, .json."
+                f"robot file {spec}: unknown extension {p.suffix!r}; use .toml, .json, .urdf or"
+                " .xml (MJCF)."
             )
         raise InputError(
-            f"unknown robot {spec!r}: give one of {', '.join(PRESETS)} or a .toml or .json file."
+            f"unknown robot {spec!r}: give one of {', '.join(PRESETS)} or a .toml, .json, .urdf"
+            " or .xml (MJCF) file."
         )
     if not p.is_file():
         raise InputError(f"robot file {spec}: no such file.")
@@ -84,6 +95,34 @@ def load_robot(spec: str) -> Robot:
         return Robot(**fields)
     except ValueError as err:
         raise InputError(f"robot file {spec}: {' '.join(str(err).split())}") from None
+
+
+def _description(spec: str, p: Path, tip, tolerance) -> Robot:
+    """The arm of a URDF or MJCF file; its errors and `NearestSRSWarning` as one line."""
+    from . import descriptions
+
+    if not p.is_file():
+        raise InputError(f"robot file {spec}: no such file.")
+    options = {} if tolerance is None else {"tolerance": tolerance}
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", descriptions.NearestSRSWarning)
+            if p.suffix.lower() == ".urdf" or _is_urdf(p):
+                robot = descriptions.read_urdf(p, tip_link=tip, **options).robot
+            else:
+                robot = descriptions.read_mjcf(p, tip=tip, **options).robot
+    except (ImportError, ValueError) as err:
+        raise InputError(" ".join(str(err).split())) from None
+    for w in caught:
+        print(f"cobot-ik: warning: {' '.join(str(w.message).split())}", file=sys.stderr)
+    return robot
+
+
+def _is_urdf(p: Path) -> bool:
+    """Whether an .xml file is a URDF (its root element `<robot>`), not an MJCF (`<mujoco>`)."""
+    with open(p, "rb") as f:
+        head = f.read(1 << 16).decode("utf-8", "replace")
+    return "<robot" in head and "<mujoco" not in head
 
 
 def _numbers(value, shape: tuple[int, ...], where: str):

@@ -1,8 +1,8 @@
 """The `cobot-ik` command line.
 
     cobot-ik solve POSES [--swivel θ [--branch B] | --objective NAME | --seed SEEDS]
-                   [--robot R] -o OUT
-    cobot-ik track PATH [--swivel θ0] [--branch B] [--dt DT] [--robot R] -o OUT
+                   [--robot R [--tip NAME] [--tolerance TOL]] -o OUT
+    cobot-ik track PATH [--swivel θ0] [--branch B] [--dt DT] [--robot R [--tip NAME]] -o OUT
     cobot-ik demo [--robot NAME] [--n N] [--seed S] [--paths P] [--out DIR]
 
 `solve` solves the inverse kinematics of a file of poses: the analytic IK at one swivel angle
@@ -36,9 +36,10 @@ from .tracking import DEFAULT_GAIN
 # --- solve and track ----------------------------------------------------------------------------
 
 ROBOT_HELP = (
-    "a preset, paper (default), iiwa7 or iiwa14, or a .toml/.json file with the fields of"
-    " cobot_ik.Robot: d1, d3, d5, d7 (m, required), q_min, q_max (7 numbers each, rad; default"
-    " ±π), sign, offset (7 numbers), base, tool (4x4 lists), name"
+    "a preset, paper (default), iiwa7 or iiwa14; a URDF (.urdf) or MJCF (.xml) file of an SRS"
+    " arm (see --tip); or a .toml/.json file with the fields of cobot_ik.Robot: d1, d3, d5, d7"
+    " (m, required), q_min, q_max (7 numbers each, rad; default ±π), sign, offset (7 numbers),"
+    " base, tool (4x4 lists), qd_max (7 numbers, rad/s), name"
 )
 
 POSE_FORMATS = """\
@@ -139,6 +140,21 @@ def _positive_int(text: str) -> int:
 def _common(p: argparse.ArgumentParser, chunk_help: str) -> None:
     p.add_argument("-o", "--out", required=True, metavar="OUT", help="output file")
     p.add_argument("--robot", default="paper", metavar="NAME|FILE", help=ROBOT_HELP)
+    p.add_argument(
+        "--tip",
+        default=None,
+        metavar="NAME",
+        help="with a URDF or MJCF --robot: the link (URDF), site or body (MJCF) whose pose the"
+        " poses are (default: the chain's last link)",
+    )
+    p.add_argument(
+        "--tolerance",
+        type=_finite("positive"),
+        default=None,
+        metavar="TOL",
+        help="with a URDF or MJCF --robot: how far (m, rad) the file's axes may miss an SRS arm;"
+        " beyond 1e-9 it loads as the nearest SRS arm, with a warning (default 1e-9)",
+    )
     p.add_argument("--chunk", type=_positive_int, default=None, metavar="N", help=chunk_help)
     p.add_argument(
         "--progress",
