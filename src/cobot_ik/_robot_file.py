@@ -14,23 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from ._io import InputError
-from .robot import PRESETS, Robot
+from .robot import ARRAY_FIELDS, FIELD_SHAPES, PRESETS, Robot
 
-ROBOT_KEYS = (
-    "name",
-    "d1",
-    "d3",
-    "d5",
-    "d7",
-    "q_min",
-    "q_max",
-    "sign",
-    "offset",
-    "base",
-    "tool",
-    "qd_max",
-)
-_FIELD_SHAPES = {"d1": (), "d3": (), "d5": (), "d7": (), "base": (4, 4), "tool": (4, 4)}
+ROBOT_KEYS = ("name", *ARRAY_FIELDS)
 
 
 def load_robot(spec: str, tip: str | None = None, tolerance: float | None = None) -> Robot:
@@ -88,7 +74,7 @@ def load_robot(spec: str, tip: str | None = None, tolerance: float | None = None
         if key == "qd_max":
             fields[key] = _speeds(value, f"robot file {spec}: {key}")
             continue
-        shape = _FIELD_SHAPES.get(key, (7,))
+        shape = FIELD_SHAPES[key]
         fields[key] = _numbers(value, shape, f"robot file {spec}: {key}")
     fields.setdefault("name", p.stem)
     try:

@@ -24,20 +24,7 @@ from . import _checks
 
 __all__ = ["IIWA7", "IIWA14", "PAPER_ARM", "Robot"]
 
-_ARRAY_FIELDS = (
-    "d1",
-    "d3",
-    "d5",
-    "d7",
-    "q_min",
-    "q_max",
-    "sign",
-    "offset",
-    "base",
-    "tool",
-    "qd_max",
-)
-_SHAPES = {
+FIELD_SHAPES = {
     "d1": (),
     "d3": (),
     "d5": (),
@@ -50,6 +37,9 @@ _SHAPES = {
     "tool": (4, 4),
     "qd_max": (7,),
 }
+"""The fields of a `Robot` that are pytree leaves, in their order, and their shapes (without
+batch axes); `name` is static."""
+ARRAY_FIELDS = tuple(FIELD_SHAPES)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -94,7 +84,7 @@ class Robot:
     name: str = dataclasses.field(default="custom", metadata={"static": True})
 
     def __post_init__(self) -> None:
-        values = {f: getattr(self, f) for f in _ARRAY_FIELDS}
+        values = {f: getattr(self, f) for f in ARRAY_FIELDS}
         # jax rebuilds pytrees with tracers or placeholders in the leaves: leave those alone.
         if not all(_checks.is_numeric(v) for v in values.values()):
             return
@@ -148,11 +138,11 @@ class Robot:
 
 
 def _leaves_with_keys(robot: Robot):
-    return [(jax.tree_util.GetAttrKey(f), getattr(robot, f)) for f in _ARRAY_FIELDS], robot.name
+    return [(jax.tree_util.GetAttrKey(f), getattr(robot, f)) for f in ARRAY_FIELDS], robot.name
 
 
 def _leaves(robot: Robot):
-    return [getattr(robot, f) for f in _ARRAY_FIELDS], robot.name
+    return [getattr(robot, f) for f in ARRAY_FIELDS], robot.name
 
 
 def _rebuilt(name: str, leaves) -> Robot:
@@ -160,7 +150,7 @@ def _rebuilt(name: str, leaves) -> Robot:
     without the constructor's checks, which are for the numbers a user gives (a cotangent's
     `d1` of 0 is no link length)."""
     robot = object.__new__(Robot)
-    for field, leaf in zip(_ARRAY_FIELDS, leaves, strict=True):
+    for field, leaf in zip(ARRAY_FIELDS, leaves, strict=True):
         object.__setattr__(robot, field, leaf)
     object.__setattr__(robot, "name", name)
     return robot
@@ -171,14 +161,14 @@ jax.tree_util.register_pytree_with_keys(Robot, _leaves_with_keys, _rebuilt, _lea
 
 def batch_shape(robot: Robot) -> tuple[int, ...]:
     """The broadcast leading batch axes of the robot's leaves (`()` for one robot)."""
-    shapes = [np.shape(getattr(robot, f)) for f in _ARRAY_FIELDS]
+    shapes = [np.shape(getattr(robot, f)) for f in ARRAY_FIELDS]
     return np.broadcast_shapes(
-        *(s[: len(s) - len(_SHAPES[f])] for f, s in zip(_ARRAY_FIELDS, shapes, strict=True))
+        *(s[: len(s) - len(FIELD_SHAPES[f])] for f, s in zip(ARRAY_FIELDS, shapes, strict=True))
     )
 
 
 def _check_field(field: str, value: np.ndarray) -> None:
-    shape = _SHAPES[field]
+    shape = FIELD_SHAPES[field]
     if value.ndim < len(shape) or value.shape[value.ndim - len(shape) :] != shape:
         raise ValueError(
             f"Robot field {field!r} must have shape (..., {', '.join(map(str, shape))})"
