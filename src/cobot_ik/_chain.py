@@ -18,7 +18,17 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["ALPHA", "Chain", "chain_fk", "chain_of", "robot_origins", "rotation"]
+__all__ = [
+    "ALPHA",
+    "Chain",
+    "chain_fk",
+    "chain_of",
+    "default_tip",
+    "quaternion",
+    "quaternion_matrix",
+    "robot_origins",
+    "rotation",
+]
 
 ALPHA = np.array([np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, -np.pi / 2, np.pi / 2, 0.0])
 """alpha_i of the paper's DH table (Table 1), rad; a_i = 0 and d = (d1, 0, d3, 0, d5, 0, d7)."""
@@ -54,6 +64,36 @@ def rotation(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
     s, c = np.sin(angle)[..., None, None], np.cos(angle)[..., None, None]
     return np.eye(3) + s * k + (1.0 - c) * (k @ k)
+
+
+def quaternion(R: np.ndarray) -> np.ndarray:
+    """The unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
+    t = np.trace(R)
+    if t > 0:
+        w = np.sqrt(1.0 + t) / 2
+        return np.array([w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w),
+                         (R[1, 0] - R[0, 1]) / (4 * w)])  # fmt: skip
+    i = int(np.argmax(np.diag(R)))
+    j, k = (i + 1) % 3, (i + 2) % 3
+    s = np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k]) * 2
+    q = np.empty(4)
+    q[0] = (R[k, j] - R[j, k]) / s
+    q[1 + i] = s / 4
+    q[1 + j] = (R[j, i] + R[i, j]) / s
+    q[1 + k] = (R[k, i] + R[i, k]) / s
+    return q
+
+
+def quaternion_matrix(wxyz) -> np.ndarray:
+    """The rotation matrix `(3, 3)` of a quaternion (w, x, y, z) (normalised first)."""
+    w, x, y, z = np.asarray(wxyz, dtype=np.float64) / np.linalg.norm(wxyz)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def chain_fk(chain: Chain, q) -> np.ndarray:

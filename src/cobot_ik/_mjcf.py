@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._chain import Chain, default_tip
+from ._chain import Chain, default_tip, quaternion
 from ._urdf import open_source
 
 __all__ = ["compile_model", "mjcf_text", "read_mjcf"]
@@ -112,24 +112,6 @@ def read_mjcf(source, tip: str | None = None):
         tip_name=tip,
     )
     return chain, name(obj.mjOBJ_MODEL, 0) if model.nnames else "mjcf"
-
-
-def quaternion(R: np.ndarray) -> np.ndarray:
-    """The unit quaternion (w, x, y, z) of a rotation matrix (Shepperd's method)."""
-    t = np.trace(R)
-    if t > 0:
-        w = np.sqrt(1.0 + t) / 2
-        return np.array([w, (R[2, 1] - R[1, 2]) / (4 * w), (R[0, 2] - R[2, 0]) / (4 * w),
-                         (R[1, 0] - R[0, 1]) / (4 * w)])  # fmt: skip
-    i = int(np.argmax(np.diag(R)))
-    j, k = (i + 1) % 3, (i + 2) % 3
-    s = np.sqrt(1.0 + R[i, i] - R[j, j] - R[k, k]) * 2
-    q = np.empty(4)
-    q[0] = (R[k, j] - R[j, k]) / s
-    q[1 + i] = s / 4
-    q[1 + j] = (R[j, i] + R[i, j]) / s
-    q[1 + k] = (R[k, i] + R[i, k]) / s
-    return q
 
 
 def _frame(T: np.ndarray) -> str:
