@@ -56,6 +56,7 @@ SECONDS = {
     "test_analytic.py": 110,
     "test_feasible.py": 105,
     "test_cli.py": 90,
+    "test_view.py": 150,
     "test_descriptions.py": 60,
     "test_closed_form.py": 60,
     "test_reliability.py": 45,

@@ -4,6 +4,7 @@ from . import closed_form as closed_form
 from . import descriptions as descriptions
 from . import objectives as objectives
 from . import paper as paper
+from . import view as view
 from .analytic import branch_of as branch_of
 from .analytic import ik as ik
 from .analytic import ik_all as ik_all

@@ -1,4 +1,4 @@
-"""The work of `cobot-ik solve` and `cobot-ik track`, after their arguments are parsed: read and
+"""The work of `cobot-ik solve`, `track` and `view`, after their arguments are parsed: read and
 check the input completely, compute in chunks of fixed size (one compilation, bounded memory),
 write the outputs atomically, and summarise on stdout."""
 
@@ -232,6 +232,30 @@ def _worst_speed(qd, qd_max) -> str:
     ratio = np.abs(np.asarray(qd, np.float64)).reshape(-1, 7) / qd_max
     worst = np.unravel_index(np.argmax(np.where(np.isnan(ratio), np.inf, ratio)), ratio.shape)
     return f"worst joint speed {ratio[worst]:.2f} x the limit of joint {worst[1] + 1}"
+
+
+def run_view(args) -> int:
+    """`cobot-ik view`: serve the view of the robot (and a tracked path) until interrupted."""
+    import time
+
+    from . import _io, _robot_file
+
+    robot = _robot_file.load_robot(args.robot, args.tip, args.tolerance)
+    if args.track is not None and not Path(args.track).is_file():
+        raise _io.InputError(f"track file {args.track}: no such file.")
+    jax.config.update("jax_enable_x64", True)
+    try:
+        from . import view
+
+        shown = view.show(robot, result=args.track, host=args.host, port=args.port)
+    except ImportError as err:
+        raise _io.InputError(str(err)) from None
+    print(f"cobot-ik view: {shown.url} (Ctrl-C to stop)", flush=True)
+    try:
+        while True:
+            time.sleep(1.0)
+    finally:
+        shown.close()
 
 
 # --- the parser ---------------------------------------------------------------------------------

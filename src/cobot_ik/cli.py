@@ -27,7 +27,15 @@ import signal
 import sys
 
 from . import __version__
-from ._commands import IK_CHUNK, NULL_SPACE, SOLVE_CHUNK, TRACK_CHUNK, run_solve, run_track
+from ._commands import (
+    IK_CHUNK,
+    NULL_SPACE,
+    SOLVE_CHUNK,
+    TRACK_CHUNK,
+    run_solve,
+    run_track,
+    run_view,
+)
 from .integrators import INTEGRATORS
 from .objectives import NAMED
 from .robot import PRESETS
@@ -140,6 +148,18 @@ def _positive_int(text: str) -> int:
 def _common(p: argparse.ArgumentParser, chunk_help: str) -> None:
     p.add_argument("-o", "--out", required=True, metavar="OUT", help="output file")
     p.add_argument("--robot", default="paper", metavar="NAME|FILE", help=ROBOT_HELP)
+    _robot_file_options(p)
+    p.add_argument("--chunk", type=_positive_int, default=None, metavar="N", help=chunk_help)
+    p.add_argument(
+        "--progress",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="a progress bar on stderr (default: when stderr is a terminal and the job runs"
+        " longer than a second)",
+    )
+
+
+def _robot_file_options(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--tip",
         default=None,
@@ -154,14 +174,6 @@ def _common(p: argparse.ArgumentParser, chunk_help: str) -> None:
         metavar="TOL",
         help="with a URDF or MJCF --robot: how far (m, rad) the file's axes may miss an SRS arm;"
         " beyond 1e-9 it loads as the nearest SRS arm, with a warning (default 1e-9)",
-    )
-    p.add_argument("--chunk", type=_positive_int, default=None, metavar="N", help=chunk_help)
-    p.add_argument(
-        "--progress",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="a progress bar on stderr (default: when stderr is a terminal and the job runs"
-        " longer than a second)",
     )
 
 
@@ -292,6 +304,27 @@ def build_parser() -> argparse.ArgumentParser:
         help="folder for the figures (PNG) and the animation (GIF); default ./figures",
     )
     p.set_defaults(run=_demo_command, parser=p)
+
+    p = commands.add_parser(
+        "view",
+        help="an interactive 3-D view in the browser (the view extra: viser)",
+        description="Serve an interactive view of the arm (cobot_ik.view) until Ctrl-C: a target\n"
+        "frame to drag (solved live), the swivel angle and branch, the elbow circle with\n"
+        "its feasible arcs, the other branches, the joints against their limits; with\n"
+        "--track, a tracked path to play.",
+        formatter_class=raw,
+    )
+    p.add_argument("--robot", default="paper", metavar="NAME|FILE", help=ROBOT_HELP)
+    _robot_file_options(p)
+    p.add_argument("--track", default=None, metavar="FILE", help="a .npz or .csv of cobot-ik track")
+    p.add_argument("--port", type=_positive_int, default=8080, help="the port (8080)")
+    p.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="the address to listen on (default 127.0.0.1: this machine only; 0.0.0.0 to let"
+        " other machines connect)",
+    )
+    p.set_defaults(run=run_view, parser=p)
     return parser
 
 

@@ -1,0 +1,214 @@
+"""The interactive view (`cobot_ik.view`): drawn in a real browser (headless Chromium, Debian's
+`chromium` and `chromium-driver`, driven by Selenium), unreachable targets reported, a tracked
+path played, the server on 127.0.0.1, and the `cobot-ik view` command."""
+
+import io
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+
+import numpy as np
+import pytest
+from PIL import Image
+
+import cobot_ik as ck
+from cobot_ik import _view_scene as scene
+from cobot_ik import _write, view
+
+ROBOT = ck.IIWA14
+CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def shown():
+    v = view.show(ROBOT, port=free_port())
+    yield v
+    v.close()
+
+
+def browser():
+    if CHROMIUM is None or DRIVER is None:
+        pytest.skip("no browser: install Debian's chromium and chromium-driver (.ci/run does)")
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = CHROMIUM
+    for flag in (
+        "--headless=new", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
+        "--enable-unsafe-swiftshader", "--disable-dev-shm-usage", "--no-first-run",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync",
+        "--window-size=1000,800",
+    ):  # fmt: skip
+        options.add_argument(flag)
+    return webdriver.Chrome(service=Service(DRIVER), options=options)
+
+
+def screenshot(driver) -> np.ndarray:
+    return np.asarray(Image.open(io.BytesIO(driver.get_screenshot_as_png())).convert("RGB"), float)
+
+
+def settled(driver, before=None, seconds: float = 120.0) -> np.ndarray:
+    """A screenshot once two in a row, a second apart, are the same (and differ from `before`,
+    when given): the scene has arrived and stopped moving."""
+    last, start = screenshot(driver), time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        time.sleep(1.0)
+        image = screenshot(driver)
+        if np.array_equal(image, last) and (before is None or changed(image, before) > 0.002):
+            return image
+        last = image
+    raise AssertionError("the page did not settle")
+
+
+def changed(a: np.ndarray, b: np.ndarray) -> float:
+    """The share of pixels that differ visibly."""
+    return float(np.mean(np.abs(a - b).sum(axis=-1) > 30))
+
+
+def test_the_arm_is_drawn_in_a_browser_and_follows_the_swivel_slider(shown):
+    driver = browser()
+    try:
+        driver.get(shown.url)
+        first = settled(driver)
+        # not blank: the orange links are there, away from the white background
+        orange = (first[..., 0] > 180) & (first[..., 1] > 80) & (first[..., 1] < 160)
+        orange &= first[..., 2] < 90
+        assert orange.mean() > 0.002, "no arm on the page"
+        assert first.std() > 10
+        shown.set_swivel(shown.swivel + 1.2)  # the server's API, as the slider does
+        second = settled(driver, before=first)
+        assert changed(first, second) > 0.005
+    finally:
+        driver.quit()
+
+
+def test_an_unreachable_target_names_the_failure_and_the_view_goes_on(shown):
+    q, T = shown.q.copy(), shown.T.copy()
+    far = T.copy()
+    far[:3, 3] = [3.0, 0.0, 0.5]  # m, out of reach
+    shown.set_target(far)
+    assert not shown.ok and "UNREACHABLE_FAR" in shown.status
+    np.testing.assert_array_equal(shown.q, q)  # the arm stays at its last solution
+    near = T.copy()
+    near[:3, 3] += [0.02, -0.03, 0.01]
+    shown.set_target(near)
+    assert shown.ok and shown.status == "ok"
+    np.testing.assert_allclose(ck.fk(ROBOT, shown.q), near, atol=1e-9)
+    shown.set_mode("nearest")  # a step of 1 mm: the nearest configuration is a small step
+    here, branch = shown.q.copy(), shown.branch
+    step = near.copy()
+    step[:3, 3] += [0.001, 0.0, 0.0]
+    shown.set_target(step)
+    assert shown.ok and shown.branch == branch
+    assert np.abs(shown.q - here).max() < 0.05
+    with pytest.raises(ValueError, match="mode must be one of limits, nearest"):
+        shown.set_mode("fastest")
+    with pytest.raises(ValueError, match=r"branch must be in 0\.\.7"):
+        shown.set_branch(8)
+    with pytest.raises(ValueError):
+        shown.set_target(np.full((4, 4), np.nan))
+    shown.set_mode("limits")
+    shown.set_branch((shown.branch + 1) % 8)  # the view still answers
+    assert shown.status
+
+
+def test_the_scene_shows_the_elbow_circle_and_the_hinges_of_the_branches_that_reach():
+    """What a redraw draws, against `ik` and `jacobian` one angle and branch at a time."""
+    q = np.asarray(view.home(ROBOT)) + np.array([0.3, 0.2, -0.4, 0.3, 0.5, -0.2, 0.6])
+    T, swivel, branch = ck.fk(ROBOT, q), ck.swivel_of(ROBOT, q), int(ck.branch_of(ROBOT, q))
+    now = scene.scene(ROBOT, q, T, swivel, branch)
+    arm, hinges, elbow, feasible, ghosts, ghosts_ok = (np.asarray(x) for x in now)
+    np.testing.assert_allclose(arm[-1], np.asarray(T)[:3, 3], atol=1e-12)  # the tip on the target
+    shoulder, wrist = arm[1], arm[3]
+    np.testing.assert_allclose(np.linalg.norm(elbow - shoulder, axis=-1), float(ROBOT.d3))
+    np.testing.assert_allclose(np.linalg.norm(elbow - wrist, axis=-1), float(ROBOT.d5))
+    theta = np.linspace(-np.pi, np.pi, scene.CIRCLE, endpoint=False)
+    each = np.array([bool(ck.ik(ROBOT, T, th, branch).ok) for th in theta[::10]])
+    np.testing.assert_array_equal(feasible[::10], each)
+    length = scene.HINGE * float(ROBOT.d3 + ROBOT.d5)
+    arrow = hinges[:, 1] - hinges[:, 0]
+    assert ghosts_ok[branch] and ghosts_ok.sum() >= 2  # (the pose is chosen so)
+    for b in range(8):
+        sol = ck.ik(ROBOT, T, swivel, b)
+        assert bool(ghosts_ok[b]) == bool(sol.ok)
+        if not bool(sol.ok):
+            continue
+        # every branch's hinges start at the arm's shoulder, elbow and wrist centre ...
+        np.testing.assert_allclose(ghosts[b, :, 0], arm[1:4], atol=1e-12)
+        # ... along the axes of joints 2, 4 and 6 ...
+        axes = np.asarray(ck.jacobian(ROBOT, sol.q))[3:, [1, 3, 5]].T
+        ticks = ghosts[b, :, 1] - ghosts[b, :, 0]
+        np.testing.assert_allclose(np.abs(np.sum(ticks * axes, axis=-1)), length, rtol=1e-12)
+        # ... and a hinge points the other way exactly where the branch flips its sign
+        flipped = [bool((b ^ branch) >> k & 1) for k in (2, 1, 0)]
+        assert (np.sum(ticks * arrow, axis=-1) < 0).tolist() == flipped
+    # the grey ticks: where another reaching branch's hinge differs from the arm's
+    segments = scene.ghost_segments(ghosts, ghosts_ok & (np.arange(8) != branch), hinges, arm[0])
+    drawn = np.any(segments != arm[0], axis=(-2, -1)).reshape(8, 3)
+    expected = [[ghosts_ok[b] and bool((b ^ branch) >> k & 1) for k in (2, 1, 0)] for b in range(8)]
+    np.testing.assert_array_equal(drawn, expected)
+
+
+def test_the_server_listens_on_localhost_only(shown):
+    assert shown.url.startswith("http://127.0.0.1:")
+    port = int(shown.url.rsplit(":", 1)[1])
+    with urllib.request.urlopen(shown.url, timeout=30) as page:
+        assert page.status == 200 and b"<html" in page.read(2000).lower()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:  # this machine's other address
+        s.connect(("10.255.255.255", 1))
+        other = s.getsockname()[0]
+    if other != "127.0.0.1":
+        with pytest.raises(OSError), socket.create_connection((other, port), timeout=2):
+            pass
+
+
+def test_a_tracked_path_plays(tmp_path):
+    """A file of `cobot-ik track` (here written from a joint motion) played by its samples."""
+    t = np.linspace(0.0, 1.0, 11)
+    q = view.home(ROBOT) + np.outer(t, [0.2, -0.1, 0.1, 0.2, -0.2, 0.1, 0.3])
+    fields = {"t": t, "q": q, "qd": np.zeros_like(q)}
+    for key in ("position_error", "rotation_error", "wrist_error", "manipulability"):
+        fields[key] = np.linspace(0, 1e-6, 11)
+    fields["speed_ratio"] = np.zeros(11)
+    for suffix in (".npz", ".csv"):
+        _write.write_track(tmp_path / f"track{suffix}", fields)
+        loaded = view.load_track(tmp_path / f"track{suffix}")
+        np.testing.assert_allclose(loaded["q"], q, rtol=0, atol=1e-15)
+    v = view.show(ROBOT, result=tmp_path / "track.npz", port=free_port())
+    try:
+        np.testing.assert_allclose(v.q, q[0])
+        v.set_time(7)
+        np.testing.assert_allclose(v.q, q[7])
+        assert v.status.startswith("t = 0.700 s") and "position error 7.00e-07" in v.status
+        v.set_time(99)  # clipped to the last sample
+        np.testing.assert_allclose(v.q, q[-1])
+    finally:
+        v.close()
+    with pytest.raises(ValueError, match=r"use the \.npz or \.csv"):
+        view.load_track(tmp_path / "track.txt")
+
+
+def test_the_command_serves_the_view():
+    port = free_port()
+    command = [sys.executable, "-m", "cobot_ik.cli", "view", "--robot", "iiwa14"]
+    command += ["--port", str(port)]
+    with subprocess.Popen(command, stdout=subprocess.PIPE, text=True, env=dict(os.environ)) as p:
+        try:
+            line = p.stdout.readline()
+            assert line.startswith(f"cobot-ik view: http://127.0.0.1:{port}"), line
+            with urllib.request.urlopen(f"http://127.0.0.1:{port}", timeout=30) as page:
+                assert page.status == 200
+        finally:
+            p.terminate()
+            p.wait(timeout=60)
