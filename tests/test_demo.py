@@ -26,14 +26,15 @@ def _stand_in(exp, batch=3):
     tile = lambda x: np.broadcast_to(x, (batch, *x.shape))  # noqa: E731
     errors = rng.uniform(1e-8, 1e-6, (batch, STEPS))
     res = ck.TrackResult(
-        t,
-        tile(q),
-        tile(qd),
-        errors,
-        errors,
-        1e-16 * errors,
-        np.full((batch, STEPS), 0.04),
-        0 * errors,
+        t=t,
+        q=tile(q),
+        qd=tile(qd),
+        wrist_error=errors,
+        position_error=errors,
+        rotation_error=1e-16 * errors,
+        manipulability=np.full((batch, STEPS), 0.04),
+        damping=0 * errors,
+        speed_ratio=tile(np.max(np.abs(qd) / np.asarray(exp.robot.qd_max), axis=-1)),
     )
     return exp, res
 
