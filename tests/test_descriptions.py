@@ -376,6 +376,7 @@ def test_random_srs_arms_round_trip_through_files(kind, tmp_path):
             expected = mjcf_fk(text, names, "tool", configurations(arm))
             assert np.all(np.isinf(described.robot.qd_max))
         robot = described.robot
+        assert robot.name == arm.name  # (the file's robot or model name)
         assert described.position_deviation < 1e-13 and described.rotation_deviation < 1e-13
         q = configurations(arm)
         np.testing.assert_allclose(ck.fk(robot, q), ck.fk(arm, q), rtol=0, atol=1e-12)

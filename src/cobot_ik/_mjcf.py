@@ -111,7 +111,8 @@ def read_mjcf(source, tip: str | None = None):
         base="world",
         tip_name=tip,
     )
-    return chain, name(obj.mjOBJ_MODEL, 0) if model.nnames else "mjcf"
+    # (the names buffer starts with the model's name: MuJoCo's "MuJoCo Model" where none given)
+    return chain, bytes(model.names).split(b"\0", 1)[0].decode() or "mjcf"
 
 
 def _frame(T: np.ndarray) -> str:
