@@ -12,12 +12,15 @@ import time
 import urllib.request
 
 import numpy as np
+import pybullet_data
 import pytest
+import viser
 from PIL import Image
 
 import cobot_ik as ck
 from cobot_ik import _view_scene as scene
 from cobot_ik import _write, view
+from cobot_ik._view_meshes import file_meshes
 
 ROBOT = ck.IIWA14
 CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
@@ -197,6 +200,66 @@ def test_a_tracked_path_plays(tmp_path):
         v.close()
     with pytest.raises(ValueError, match=r"use the \.npz or \.csv"):
         view.load_track(tmp_path / "track.txt")
+
+
+def test_a_urdfs_meshes_are_posed_by_the_files_kinematics():
+    """pybullet's iiwa URDF with its OBJ meshes: every mesh read, and the tip link where `fk`
+    puts the tool, at random configurations."""
+    path = os.path.join(pybullet_data.getDataPath(), "kuka_iiwa", "model.urdf")
+    described = ck.descriptions.read_urdf(path)
+    server = viser.ViserServer(port=free_port(), verbose=False)
+    try:
+        meshes = file_meshes(server, path)
+        assert meshes.count == 8  # link_0 .. link_7
+        for q in np.random.default_rng(1).uniform(-2.0, 2.0, (5, 7)):
+            meshes.update(q)
+            np.testing.assert_allclose(
+                meshes.pose(described.tip), ck.fk(described.robot, q), atol=1e-9
+            )
+    finally:
+        server.stop()
+
+
+OBJ = "v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nv 0 0 0.05\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n"
+
+
+def test_an_mjcf_files_visual_geoms_follow_the_arm_and_missing_meshes_fall_back(tmp_path):
+    """An MJCF with a mesh, a box, a capsule (visual, groups 0-2) and a collision geom (group
+    3, not drawn); then the same file without its mesh file: capsules, and the reason."""
+    text = ck.descriptions.to_mjcf(ROBOT).replace(
+        "<worldbody>", '<asset><mesh name="tetra" file="tetra.obj"/></asset><worldbody>'
+    )
+    geoms = {
+        "link_2": '<geom type="box" size="0.05 0.05 0.1" group="1" contype="0" conaffinity="0"/>',
+        "link_4": '<geom type="capsule" size="0.06 0.1" group="2" rgba="1 0.5 0 1"/>'
+        '<geom type="sphere" size="0.08" group="3"/>',
+        "link_7": '<geom type="mesh" mesh="tetra" group="2"/>',
+    }
+    for body, xml in geoms.items():
+        head = f'<body name="{body}"'
+        start = text.index(head)
+        end = text.index("/>", text.index("<joint", start)) + 2
+        text = text[:end] + xml + text[end:]
+    (tmp_path / "arm.xml").write_text(text)
+    (tmp_path / "tetra.obj").write_text(OBJ)
+    robot = ck.Robot.from_mjcf(tmp_path / "arm.xml", tip="tool")
+    v = view.show(robot, file=tmp_path / "arm.xml", tip="tool", port=free_port())
+    try:
+        assert v.meshes is not None and v.meshes.count == 3
+        v.set_swivel(0.4)
+        flange = v.meshes.pose("link_7") @ np.array(
+            [[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0.126], [0, 0, 0, 1.0]]
+        )
+        np.testing.assert_allclose(flange, ck.fk(robot, v.q), atol=1e-9)
+    finally:
+        v.close()
+    (tmp_path / "tetra.obj").unlink()
+    v = view.show(robot, file=tmp_path / "arm.xml", tip="tool", port=free_port())
+    try:
+        assert v.meshes is None and "tetra.obj" in v.meshes_note
+        assert v.meshes_note in v._status.content  # (the status line says it)
+    finally:
+        v.close()
 
 
 def test_the_command_serves_the_view():

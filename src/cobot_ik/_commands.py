@@ -247,10 +247,16 @@ def run_view(args) -> int:
     try:
         from . import view
 
-        shown = view.show(robot, result=args.track, host=args.host, port=args.port)
+        is_file = Path(args.robot).suffix.lower() in (".urdf", ".xml")
+        shown = view.show(
+            robot, result=args.track, file=args.robot if is_file else None, tip=args.tip,
+            host=args.host, port=args.port,
+        )  # fmt: skip
     except ImportError as err:
         raise _io.InputError(str(err)) from None
     print(f"cobot-ik view: {shown.url} (Ctrl-C to stop)", flush=True)
+    if shown.meshes_note:
+        print(f"cobot-ik view: {shown.meshes_note}", file=sys.stderr, flush=True)
     try:
         while True:
             time.sleep(1.0)

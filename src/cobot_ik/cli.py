@@ -310,8 +310,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="an interactive 3-D view in the browser (the view extra: viser)",
         description="Serve an interactive view of the arm (cobot_ik.view) until Ctrl-C: a target\n"
         "frame to drag (solved live), the swivel angle and branch, the elbow circle with\n"
-        "its feasible arcs, the other branches, the joints against their limits; with\n"
-        "--track, a tracked path to play.",
+        "its feasible arcs, the other branches' hinges, the joints against their limits;\n"
+        "with --track, a tracked path to play. A .urdf or .xml (MJCF) --robot is drawn\n"
+        "with its own visual meshes where its mesh files are there.",
         formatter_class=raw,
     )
     p.add_argument("--robot", default="paper", metavar="NAME|FILE", help=ROBOT_HELP)

@@ -7,10 +7,11 @@
 
 What it shows and lets you change:
 
-- the arm (links as capsules between the joint centres) at the current configuration, and a
-  target frame to drag: each move is solved with `solve`, by the joint-limit cost (`limits`) or
-  nearest to the current configuration (`nearest`); where it has no solution the status says
-  why (`describe`) and the arm stays where it was;
+- the arm at the current configuration (the visual meshes of its URDF or MJCF file when given
+  `file=`, else links as capsules between the joint centres), and a target frame to drag: each
+  move is solved with `solve`, by the joint-limit cost (`limits`) or nearest to the current
+  configuration (`nearest`); where it has no solution the status says why (`describe`) and
+  the arm stays where it was;
 - a swivel slider and a branch selector (the arm then follows `ik` at that angle and branch),
   the elbow circle coloured by `feasible_swivel` (green: in the limits on this branch), the
   hinge axes of joints 2, 4 and 6 as ticks (the arm's in blue; in grey, where another branch
@@ -36,6 +37,7 @@ import numpy as np
 
 from . import _view_scene as scene
 from ._chain import quaternion, quaternion_matrix
+from ._view_meshes import file_meshes
 from .analytic import branch_of, ik, ik_all, swivel_of
 from .kinematics import fk, wrist_center
 from .objectives import Nearest, limit_cost
@@ -117,9 +119,14 @@ class View:
         status: what the view says about the last change (e.g. `"ok"`,
             `"no solution: NO_FEASIBLE_SOLUTION"`).
         latency: seconds the last change took to solve and redraw.
+        meshes: the robot file's geometry drawn (`_view_meshes.Meshes`), or None (capsules).
+        meshes_note: why there are none, where a file was given ("" otherwise).
     """
 
-    def __init__(self, robot: Robot, q=None, result=None, *, host="127.0.0.1", port=8080):
+    def __init__(
+        self, robot: Robot, q=None, result=None, *, file=None, tip=None, host="127.0.0.1",
+        port=8080,
+    ):  # fmt: skip
         viser = _viser()
         if batch_shape(robot) != ():
             raise ValueError(f"the view shows one robot, not a batch {batch_shape(robot)}.")
@@ -141,6 +148,12 @@ class View:
         centre = np.asarray(robot.base, dtype=np.float64)[:3, 3] + [0.0, 0.0, 0.4 * size]
         self.server.initial_camera.position = centre + 0.75 * size * np.array([1.0, -1.0, 0.6])
         self.server.initial_camera.look_at = centre
+        self.meshes, self.meshes_note = None, ""
+        if file is not None:
+            try:
+                self.meshes = file_meshes(self.server, file, tip)
+            except (ValueError, ImportError) as err:
+                self.meshes_note = f"drawn as capsules: {' '.join(str(err).split())}"
         self._build()
         self._redraw()
         # `solve` compiles on its first call (tens of seconds): now, not on the first drag
@@ -240,6 +253,8 @@ class View:
             s.add_icosphere(f"/arm/joint{k}", self._radius * 1.15, color=(60, 60, 70))
             for k in range(len(points))
         ]
+        for handle in (*self._links, *self._joints):
+            handle.visible = self.meshes is None  # (the file's own geometry in their place)
 
         # the elbow circle and the hinge ticks keep one shape: a redraw sets their points
         def lines(name, n, colour, thickness):
@@ -308,6 +323,8 @@ class View:
         others = ghosts_ok & (np.arange(8) != self.branch)
         base = np.asarray(self.robot.base, dtype=np.float64)[:3, 3]
         with self.server.atomic():
+            if self.meshes is not None:
+                self.meshes.update(self.q)
             for handle, (mid, quat, _) in zip(self._links, scene.segment_poses(arm), strict=True):
                 handle.position, handle.wxyz = mid, quat
             for handle, p in zip(self._joints, arm, strict=True):
@@ -330,20 +347,29 @@ class View:
                 f"**{self.status}**  \nbranch {self.branch}, swivel"
                 f" {np.degrees(self.swivel):.1f}°, {self.latency * 1e3:.1f} ms  \nbranches that"
                 f" reach here: {', '.join(map(str, np.flatnonzero(ghosts_ok))) or 'none'}"
+                + (f"  \n{self.meshes_note}" if self.meshes_note else "")
             )
 
 
-def show(robot: Robot, q=None, result=None, *, host: str = "127.0.0.1", port: int = 8080) -> View:
+def show(
+    robot: Robot, q=None, result=None, *, file=None, tip: str | None = None,
+    host: str = "127.0.0.1", port: int = 8080,
+) -> View:  # fmt: skip
     """Start a view of `robot` and return it at once (the server runs in its own threads).
 
     Args:
         robot: the arm.
         q: `(7,)` the configuration to start from, rad (default: the path's first, or zero).
         result: a `TrackResult` or the .npz / .csv file of `cobot-ik track`, to play.
+        file: the URDF (.urdf) or MJCF (.xml) file `robot` was read from: its visual meshes
+            are drawn, posed by the file's own kinematics (its mesh files must be there; where
+            they cannot be read the arm is drawn as capsules and the status line says why).
+        tip: the tip link, site or body `robot` was read with (it picks the file's seven
+            joints; the default as for `Robot.from_urdf`).
         host: the address to listen on; 127.0.0.1 (default) is this machine only.
         port: the port (8080; viser takes the next free one if it is in use).
 
     Returns:
         the `View`; `view.url` is where to open it, `view.close()` stops it.
     """
-    return View(robot, q, result, host=host, port=port)
+    return View(robot, q, result, file=file, tip=tip, host=host, port=port)
