@@ -163,8 +163,11 @@ def test_gradients_with_respect_to_the_robot_match_finite_differences():
         assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(g)), name
         if name != "track":  # (the joint angles do not depend on the velocity limits)
             np.testing.assert_array_equal(g.qd_max, 0.0)
+        # (track's differences through one jitted call: `track` compiles a concrete robot in
+        # as constants, so each shifted robot would compile it anew)
+        traced = jax.jit(fn) if name == "track" else fn
         for field in ("d3", "d5") if name in ("solve", "track") else ("d1", "d3", "d5", "d7"):
-            fd = _central_difference(fn, robot, field)
+            fd = _central_difference(traced, robot, field)
             assert float(getattr(g, field)) == pytest.approx(fd, rel=1e-5, abs=1e-7), (name, field)
     # and the tool: the flange offset along z moves every pose by the same amount
     g = jax.grad(calls["fk"])(robot)
