@@ -20,6 +20,7 @@ from PIL import Image
 import cobot_ik as ck
 from cobot_ik import _view_scene as scene
 from cobot_ik import _write, view
+from cobot_ik._chain import quaternion
 from cobot_ik._view_meshes import file_meshes
 
 ROBOT = ck.IIWA14
@@ -124,6 +125,26 @@ def test_an_unreachable_target_names_the_failure_and_the_view_goes_on(shown):
     shown.set_mode("limits")
     shown.set_branch((shown.branch + 1) % 8)  # the view still answers
     assert shown.status
+
+
+def test_a_dragged_target_is_solved_even_while_the_view_warms_up():
+    """The target handle moved as the browser moves it (a quaternion not quite of unit length):
+    solved at once, or, while the warm-up thread holds the solver, as soon as it is done."""
+    v = view.show(ROBOT, port=free_port())
+    try:
+        T = v.T.copy()
+        T[:3, 3] += [0.03, -0.02, 0.01]
+        v._target.position = T[:3, 3]
+        v._target.wxyz = 1.001 * quaternion(T[:3, :3])
+        v._dragged()
+        deadline = time.perf_counter() + 300
+        while not np.allclose(v.T, T, rtol=0, atol=1e-12) and time.perf_counter() < deadline:
+            time.sleep(0.2)
+        np.testing.assert_allclose(v.T, T, rtol=0, atol=1e-12)
+        assert v.status == "ok"
+        np.testing.assert_allclose(ck.fk(ROBOT, v.q), T, rtol=0, atol=1e-12)
+    finally:
+        v.close()
 
 
 def test_the_scene_shows_the_elbow_circle_and_the_hinges_of_the_branches_that_reach():

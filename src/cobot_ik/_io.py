@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ._chain import quaternion_matrix
 from ._math import tolerances
 
 POSITION_COLUMNS = ("x", "y", "z")
@@ -221,16 +222,6 @@ def euler_zyz_matrix(phi, theta, psi) -> np.ndarray:
     return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
 
 
-def quaternion_matrix(w, x, y, z) -> np.ndarray:
-    """Rotation `(n, 3, 3)` of quaternions `w + x i + y j + z k` `(n,)`, already normalised."""
-    rows = (
-        (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-        (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-        (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
-    )
-    return np.stack([np.stack(row, axis=-1) for row in rows], axis=-2)
-
-
 def _poses_of_columns(path: Path, cols: dict[str, np.ndarray], rows: np.ndarray) -> np.ndarray:
     n = len(rows)
     T = np.zeros((n, 4, 4))
@@ -247,7 +238,7 @@ def _poses_of_columns(path: Path, cols: dict[str, np.ndarray], rows: np.ndarray)
                 f"{path}: line {rows[int(np.argmax(zero))]}: the quaternion (qw, qx, qy, qz)"
                 " is zero; it cannot be normalised into a rotation."
             )
-        T[:, :3, :3] = quaternion_matrix(*np.moveaxis(quat / norm[:, None], -1, 0))
+        T[:, :3, :3] = quaternion_matrix(quat / norm[:, None])
     return T
 
 

@@ -163,6 +163,7 @@ class View:
         with self._lock:
             for objective in (limit_cost, Nearest(self.q)):
                 solve(self.robot, self.T, objective)
+        self._solve_pending()  # (what was dragged meanwhile)
 
     # --- what the browser and the API change -----------------------------------------------
 
@@ -291,16 +292,22 @@ class View:
     def _from_gui(self, method, convert, handle) -> None:
         if not self._quiet:
             self._guarded(lambda: method(convert(handle.value)))
+            self._solve_pending()
 
     def _dragged(self) -> None:
         if self._quiet:
             return
         T = np.eye(4)
-        T[:3, :3] = quaternion_matrix(self._target.wxyz)
+        wxyz = np.asarray(self._target.wxyz, dtype=np.float64)
+        T[:3, :3] = quaternion_matrix(wxyz / np.linalg.norm(wxyz))
         T[:3, 3] = self._target.position
         self._pending = T
-        # The latest pose wins: drags arrive faster than they solve while the first call of a
-        # program compiles; whoever holds the lock solves what is pending when it is done.
+        self._solve_pending()
+
+    def _solve_pending(self) -> None:
+        """Solve the latest dragged pose, unless another thread holds the lock: the latest pose
+        wins (drags arrive faster than they solve while the first call of a program compiles),
+        and whoever holds the lock (a drag, the warm-up, a control) calls this when it is done."""
         while self._pending is not None and self._lock.acquire(blocking=False):
             try:
                 while self._pending is not None:
@@ -325,10 +332,12 @@ class View:
         with self.server.atomic():
             if self.meshes is not None:
                 self.meshes.update(self.q)
-            for handle, (mid, quat, _) in zip(self._links, scene.segment_poses(arm), strict=True):
-                handle.position, handle.wxyz = mid, quat
-            for handle, p in zip(self._joints, arm, strict=True):
-                handle.position = p
+            else:  # (the capsules, hidden where the file's meshes are drawn)
+                poses = scene.segment_poses(arm)
+                for handle, (mid, quat, _) in zip(self._links, poses, strict=True):
+                    handle.position, handle.wxyz = mid, quat
+                for handle, p in zip(self._joints, arm, strict=True):
+                    handle.position = p
             self._circle.points, self._circle.colors = scene.circle_segments(elbow, feasible)
             self._hinges.points = hinges
             self._ghosts.points = scene.ghost_segments(ghosts, others, hinges, base)
