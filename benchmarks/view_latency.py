@@ -10,8 +10,9 @@ percentile and largest latency, and how many took over 50 ms.
 from __future__ import annotations
 
 import argparse
-import shutil
+import os
 import socket
+import sys
 import time
 
 import jax
@@ -22,21 +23,15 @@ import numpy as np  # noqa: E402
 import cobot_ik as ck  # noqa: E402
 from cobot_ik import view  # noqa: E402
 
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
+from helpers import headless_chromium  # noqa: E402  (the test's browser)
+
 
 def connect(url: str):
     """A headless Chromium on `url` (None where Debian's chromium or chromedriver is missing)."""
-    if shutil.which("chromium") is None or shutil.which("chromedriver") is None:
-        return None
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    options = webdriver.ChromeOptions()
-    options.binary_location = shutil.which("chromium")
-    for flag in ("--headless=new", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
-                 "--enable-unsafe-swiftshader", "--disable-background-networking"):  # fmt: skip
-        options.add_argument(flag)
-    driver = webdriver.Chrome(service=Service(shutil.which("chromedriver")), options=options)
-    driver.get(url)
+    driver = headless_chromium()
+    if driver is not None:
+        driver.get(url)
     return driver
 
 

@@ -1,6 +1,8 @@
-"""Test helpers: random rotations, transforms, robots and configurations; a user's path class."""
+"""Test helpers: random rotations, transforms, robots and configurations; a user's path class;
+a headless Chromium for the view."""
 
 import dataclasses
+import shutil
 from typing import ClassVar
 
 import jax
@@ -112,3 +114,24 @@ def reference_minimum(robot, T, objective, branch, n=3600, iterations=60):
         c, d = b - ratio * (b - a), a + ratio * (b - a)
         fc, fd = f(c), f(d)
     return np.minimum(best, np.minimum(fc, fd)), np.asarray(grid.ok).any(-1)
+
+
+def headless_chromium(width: int = 1000, height: int = 800):
+    """A Selenium driver of Debian's `chromium` (and `chromedriver`), headless, with software
+    WebGL (SwiftShader) for the view's scene; None where either is not installed."""
+    binary, driver = shutil.which("chromium"), shutil.which("chromedriver")
+    if binary is None or driver is None:
+        return None
+    from selenium import webdriver
+    from selenium.webdriver.chrome.service import Service
+
+    options = webdriver.ChromeOptions()
+    options.binary_location = binary
+    for flag in (
+        "--headless=new", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
+        "--enable-unsafe-swiftshader", "--disable-dev-shm-usage", "--no-first-run",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync",
+        f"--window-size={width},{height}",
+    ):  # fmt: skip
+        options.add_argument(flag)
+    return webdriver.Chrome(service=Service(driver), options=options)

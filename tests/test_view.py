@@ -4,7 +4,6 @@ path played, the server on 127.0.0.1, and the `cobot-ik view` command."""
 
 import io
 import os
-import shutil
 import socket
 import subprocess
 import sys
@@ -23,8 +22,9 @@ from cobot_ik import _write, view
 from cobot_ik._chain import quaternion
 from cobot_ik._view_meshes import file_meshes
 
+from helpers import headless_chromium
+
 ROBOT = ck.IIWA14
-CHROMIUM, DRIVER = shutil.which("chromium"), shutil.which("chromedriver")
 
 
 def free_port() -> int:
@@ -41,21 +41,10 @@ def shown():
 
 
 def browser():
-    if CHROMIUM is None or DRIVER is None:
+    driver = headless_chromium()
+    if driver is None:
         pytest.skip("no browser: install Debian's chromium and chromium-driver (.ci/run does)")
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
-    for flag in (
-        "--headless=new", "--no-sandbox", "--disable-gpu", "--use-angle=swiftshader",
-        "--enable-unsafe-swiftshader", "--disable-dev-shm-usage", "--no-first-run",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync",
-        "--window-size=1000,800",
-    ):  # fmt: skip
-        options.add_argument(flag)
-    return webdriver.Chrome(service=Service(DRIVER), options=options)
+    return driver
 
 
 def screenshot(driver) -> np.ndarray:
