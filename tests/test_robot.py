@@ -156,16 +156,22 @@ def test_gradients_with_respect_to_the_robot_match_finite_differences():
         "solve": lambda r: jnp.sum(jnp.sin(ck.solve(r, T).q)),
         "track": lambda r: _track_loss(ck.track(r, path, steps=51)),
     }
+    # track's value and gradient as one jitted program, which gives the differences too:
+    # `track` compiles a concrete robot in as constants, so each shifted robot would compile it
+    # anew, and a jitted forward pass beside the gradient would be another compilation.
+    track_value_and_grad = jax.jit(jax.value_and_grad(calls["track"]))
+    track_value = lambda r: track_value_and_grad(r)[0]  # noqa: E731
     grads = {}
     for name, fn in calls.items():
-        g = grads[name] = jax.grad(fn)(robot)
+        if name == "track":
+            g = grads[name] = track_value_and_grad(robot)[1]
+        else:
+            g = grads[name] = jax.grad(fn)(robot)
+        traced = track_value if name == "track" else fn
         assert isinstance(g, ck.Robot) and g.name == robot.name
         assert all(np.all(np.isfinite(np.asarray(x))) for x in jax.tree.leaves(g)), name
         if name != "track":  # (the joint angles do not depend on the velocity limits)
             np.testing.assert_array_equal(g.qd_max, 0.0)
-        # (track's differences through one jitted call: `track` compiles a concrete robot in
-        # as constants, so each shifted robot would compile it anew)
-        traced = jax.jit(fn) if name == "track" else fn
         for field in ("d3", "d5") if name in ("solve", "track") else ("d1", "d3", "d5", "d7"):
             fd = _central_difference(traced, robot, field)
             assert float(getattr(g, field)) == pytest.approx(fd, rel=1e-5, abs=1e-7), (name, field)
@@ -185,6 +191,5 @@ def test_gradients_with_respect_to_the_robot_match_finite_differences():
     assert np.abs(g[:6]).max() < 1e-9
     h = 1e-6 * float(robot.qd_max[6])
     shifted = [robot.replace(qd_max=robot.qd_max + s * h * np.eye(7)[6]) for s in (1, -1)]
-    traced = jax.jit(calls["track"])  # (one compilation for both)
-    fd = (float(traced(shifted[0])) - float(traced(shifted[1]))) / (2 * h)
+    fd = (float(track_value(shifted[0])) - float(track_value(shifted[1]))) / (2 * h)
     assert float(g[6]) < 0 and float(g[6]) == pytest.approx(fd, rel=1e-5)

@@ -139,14 +139,16 @@ def _branch_sums(terms: list, branch) -> list:
     return [head(row[:4]) + tail(row[4:]) for row in rows]
 
 
-def _violation(robot: Robot, joints: list) -> jax.Array:
-    """Σ of the squared limit violations, each relative to the half range."""
-    total = 0.0
-    for j, q in enumerate(joints):
+def _violations(robot: Robot, variants: tuple) -> tuple:
+    """`joint_variants`' shape: each joint value's squared limit violation relative to the half
+    range, costed once for the two variants (a branch's total is the sum of its seven)."""
+
+    def violation(j, q):
         half = jnp.maximum(0.5 * (robot.q_max[..., j] - robot.q_min[..., j]), 1e-3)
         over = jnp.maximum(q - robot.q_max[..., j], 0) + jnp.maximum(robot.q_min[..., j] - q, 0)
-        total = total + (over / half) ** 2
-    return total
+        return (over / half) ** 2
+
+    return tuple(tuple(violation(j, q) for q in pair) for j, pair in enumerate(variants))
 
 
 def _starts(robot: Robot, T, objective, branch, grid: int, restarts: int) -> _Starts:
@@ -277,7 +279,10 @@ def _starts(robot: Robot, T, objective, branch, grid: int, restarts: int) -> _St
 
     # No feasible start: the point of least limit violation.
     def fallback():
-        penalty = jnp.stack([_violation(robot_g, js) for js in joints])  # (S, P, c)
+        terms = _violations(robot_g, variants)
+        penalty = jnp.stack(
+            jnp.broadcast_arrays(*(functools.reduce(jnp.add, _joints_of(terms, b)) for b in slots))
+        )  # (S, P, c)
         _, best = v.first_min0(penalty.reshape((-1, *batch)))
         b_ = best // points if branch is None else branch
         return take(theta, (best % points)[None])[0], b_.astype(jnp.int32)
