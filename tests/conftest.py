@@ -1,6 +1,9 @@
 """Shared fixtures: float64 everywhere (accuracy tests), and the robots every property runs on."""
 
+import collections
+import json
 import os
+from pathlib import Path
 
 import jax
 
@@ -21,6 +24,61 @@ CACHE_BYTES = 4 << 30
 of the suite writes some 300 MB)."""
 
 
+def pytest_addoption(parser):
+    parser.addoption(
+        "--compile-report",
+        metavar="DIR",
+        default=None,
+        help="where XLA compilation time goes: every compilation of each test process (jitted"
+        " function, test, seconds; subprocesses and notebook kernels not included) to"
+        " DIR/compile-<worker>.json, and the largest totals at the end of the run",
+    )
+
+
+_COMPILES: list = []
+"""`(test id, jitted function, seconds)` of this process's compilations, with --compile-report
+(a cache hit counts its load, some milliseconds)."""
+_CURRENT = ["(collection)"]
+
+
+def _record_compile(event: str, duration: float, **kwargs) -> None:
+    if event == "/jax/core/compile/backend_compile_duration":
+        _COMPILES.append((_CURRENT[0], kwargs.get("fun_name", "?"), duration))
+
+
+def pytest_runtest_setup(item):
+    _CURRENT[0] = item.nodeid
+
+
+def pytest_sessionfinish(session):
+    report = session.config.getoption("compile_report")
+    if report:
+        worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+        (Path(report) / f"compile-{worker}.json").write_text(json.dumps(_COMPILES))
+
+
+def pytest_terminal_summary(terminalreporter, config):
+    """With --compile-report, the jitted functions and the tests that compiled longest, over
+    every worker of the run."""
+    report = config.getoption("compile_report")
+    if not report or hasattr(config, "workerinput"):
+        return
+    records = [r for f in Path(report).glob("compile-*.json") for r in json.loads(f.read_text())]
+    by_function, by_test = collections.defaultdict(list), collections.Counter()
+    for test, function, seconds in records:
+        by_function[function].append(seconds)
+        by_test[test] += seconds
+    write = terminalreporter.write_line
+    total = sum(seconds for _, _, seconds in records)
+    terminalreporter.section(f"XLA compilation: {total:.0f} s in the test processes")
+    write("seconds  compilations over 0.3 s  jitted function")
+    for function, times in sorted(by_function.items(), key=lambda x: -sum(x[1]))[:15]:
+        write(f"{sum(times):7.1f}  {sum(t > 0.3 for t in times):24d}  {function}")
+    write("seconds  test")
+    for test, seconds in by_test.most_common(15):
+        write(f"{seconds:7.1f}  {test}")
+
+
 def pytest_configure(config):
     """One persistent compilation cache (JAX's) for every process of the run: the xdist workers,
     the CLI's subprocesses and the notebooks' kernels. Most of the suite's time is XLA
@@ -37,6 +95,13 @@ def pytest_configure(config):
         os.environ["JAX_COMPILATION_CACHE_DIR"] = str(cache.mkdir("xla-cache"))
         os.environ["JAX_COMPILATION_CACHE_MAX_SIZE"] = str(CACHE_BYTES)
         os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.5"
+    report = config.getoption("compile_report")
+    if report:
+        jax.monitoring.register_event_duration_secs_listener(_record_compile)
+        if not hasattr(config, "workerinput"):  # (the controller, before any worker writes)
+            Path(report).mkdir(parents=True, exist_ok=True)
+            for old in Path(report).glob("compile-*.json"):
+                old.unlink()
     for name, kind in (
         ("jax_compilation_cache_dir", str),
         ("jax_compilation_cache_max_size", int),
