@@ -212,14 +212,30 @@ def test_a_tracked_path_plays(tmp_path):
         view.load_track(tmp_path / "track.txt")
 
 
-def test_a_urdfs_meshes_are_posed_by_the_files_kinematics():
+TOOL = (
+    '<joint name="tool_joint" type="fixed"><parent link="lbr_iiwa_link_7"/><child link="tool"/>'
+    '<origin xyz="0 0 0.05"/></joint><link name="tool"/></robot>'
+)
+
+
+@pytest.mark.parametrize("suffix", [".urdf", ".xml"])
+def test_a_urdfs_meshes_are_posed_by_the_files_kinematics(tmp_path, suffix):
     """pybullet's iiwa URDF with its OBJ meshes: every mesh read, and the tip link where `fk`
-    puts the tool, at random configurations."""
-    path = os.path.join(pybullet_data.getDataPath(), "kuka_iiwa", "model.urdf")
-    described = ck.descriptions.read_urdf(path)
+    puts the tool, at random configurations. As .xml too, with a tool link on a fixed joint:
+    read as the URDF it is (its root element), as `--robot FILE` reads it, not as MJCF."""
+    folder = os.path.join(pybullet_data.getDataPath(), "kuka_iiwa")
+    path, tip = os.path.join(folder, "model.urdf"), None
+    if suffix == ".xml":
+        with open(path) as f:
+            text = f.read().replace("</robot>", TOOL)
+        path, tip = tmp_path / "model.xml", "tool"
+        path.write_text(text)
+        (tmp_path / "meshes").symlink_to(os.path.join(folder, "meshes"))
+    described = ck.descriptions.read_urdf(path, tip_link=tip)
+    assert described.tip == (tip or "lbr_iiwa_link_7")
     server = viser.ViserServer(port=free_port(), verbose=False)
     try:
-        meshes = file_meshes(server, path)
+        meshes = file_meshes(server, path, tip)
         assert meshes.count == 8  # link_0 .. link_7
         for q in np.random.default_rng(1).uniform(-2.0, 2.0, (5, 7)):
             meshes.update(q)

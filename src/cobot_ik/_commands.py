@@ -247,7 +247,7 @@ def run_view(args) -> int:
     try:
         from . import view
 
-        is_file = Path(args.robot).suffix.lower() in (".urdf", ".xml")
+        is_file = _robot_file.description_kind(Path(args.robot)) is not None
         shown = view.show(
             robot, result=args.track, file=args.robot if is_file else None, tip=args.tip,
             host=args.host, port=args.port,

@@ -27,8 +27,9 @@ def load_robot(spec: str, tip: str | None = None, tolerance: float | None = None
     (7 positive numbers, rad/s; TOML's `inf` for a joint without a limit, the only key that
     takes it; omitted: no limits), name."""
     p = Path(spec)
-    if p.suffix.lower() in (".urdf", ".xml"):
-        return _description(spec, p, tip, tolerance)
+    kind = description_kind(p)
+    if kind is not None:
+        return _description(spec, p, kind, tip, tolerance)
     if tip is not None or tolerance is not None:
         raise InputError("--tip and --tolerance apply to .urdf and .xml (MJCF) robot files.")
     if spec.lower() in PRESETS:
@@ -83,8 +84,9 @@ def load_robot(spec: str, tip: str | None = None, tolerance: float | None = None
         raise InputError(f"robot file {spec}: {' '.join(str(err).split())}") from None
 
 
-def _description(spec: str, p: Path, tip, tolerance) -> Robot:
-    """The arm of a URDF or MJCF file; its errors and `NearestSRSWarning` as one line."""
+def _description(spec: str, p: Path, kind: str, tip, tolerance) -> Robot:
+    """The arm of a URDF or MJCF file (`kind`, see `description_kind`); its errors and
+    `NearestSRSWarning` as one line."""
     from . import descriptions
 
     if not p.is_file():
@@ -93,7 +95,7 @@ def _description(spec: str, p: Path, tip, tolerance) -> Robot:
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", descriptions.NearestSRSWarning)
-            if p.suffix.lower() == ".urdf" or _is_urdf(p):
+            if kind == "urdf":
                 robot = descriptions.read_urdf(p, tip_link=tip, **options).robot
             else:
                 robot = descriptions.read_mjcf(p, tip=tip, **options).robot
@@ -104,11 +106,22 @@ def _description(spec: str, p: Path, tip, tolerance) -> Robot:
     return robot
 
 
-def _is_urdf(p: Path) -> bool:
-    """Whether an .xml file is a URDF (its root element `<robot>`), not an MJCF (`<mujoco>`)."""
-    with open(p, "rb") as f:
-        head = f.read(1 << 16).decode("utf-8", "replace")
-    return "<robot" in head and "<mujoco" not in head
+def description_kind(p: Path) -> str | None:
+    """`"urdf"` or `"mjcf"` for a robot description file, None for any other: a .urdf file is
+    a URDF; an .xml file is a URDF where its root element is `<robot>`, else an MJCF
+    (`<mujoco>`; also one that cannot be read, whose reader then says why). The robot files
+    (`load_robot`) and the view's meshes (`_view_meshes`) are read by this one rule."""
+    suffix = p.suffix.lower()
+    if suffix == ".urdf":
+        return "urdf"
+    if suffix != ".xml":
+        return None
+    try:
+        with open(p, "rb") as f:
+            head = f.read(1 << 16).decode("utf-8", "replace")
+    except OSError:
+        return "mjcf"
+    return "urdf" if "<robot" in head and "<mujoco" not in head else "mjcf"
 
 
 def _numbers(value, shape: tuple[int, ...], where: str):

@@ -17,6 +17,7 @@ import numpy as np
 
 from . import _mjcf, _urdf
 from ._chain import quaternion, rotation
+from ._robot_file import description_kind
 
 __all__ = ["Meshes", "file_meshes"]
 
@@ -35,16 +36,19 @@ class Meshes:
 
 
 def file_meshes(server, path, tip: str | None = None) -> Meshes:
-    """The visual geometry of the URDF (`.urdf`) or MJCF (`.xml`) file `path`, drawn by the
-    viser `server` under the scene node `/file`; `tip` as for `Robot.from_urdf` / `from_mjcf`
-    (it picks the seven joints). Raises `ValueError` (with the reason) where the file has no
-    visual geometry or its mesh files cannot be read: the view then draws capsules."""
+    """The visual geometry of the URDF (`.urdf`, or `.xml` with a `<robot>` root) or MJCF
+    (`.xml`) file `path` (`_robot_file.description_kind`, as `--robot FILE` reads it), drawn
+    by the viser `server` under the scene node `/file`; `tip` as for `Robot.from_urdf` /
+    `from_mjcf` (it picks the seven joints). Raises `ValueError` (with the reason) where the
+    file has no visual geometry or its mesh files cannot be read: the view then draws
+    capsules."""
     path = Path(path)
-    if path.suffix.lower() == ".urdf":
+    kind = description_kind(path)
+    if kind == "urdf":
         return _UrdfMeshes(server, path, tip)
-    if path.suffix.lower() == ".xml":
+    if kind == "mjcf":
         return _MjcfMeshes(server.scene, path, tip)
-    raise ValueError(f"{path}: meshes come from .urdf or .xml (MJCF) files.")
+    raise ValueError(f"{path}: meshes come from .urdf or .xml (URDF or MJCF) files.")
 
 
 class _UrdfMeshes(Meshes):

@@ -370,9 +370,10 @@ def show(
         robot: the arm.
         q: `(7,)` the configuration to start from, rad (default: the path's first, or zero).
         result: a `TrackResult` or the .npz / .csv file of `cobot-ik track`, to play.
-        file: the URDF (.urdf) or MJCF (.xml) file `robot` was read from: its visual meshes
-            are drawn, posed by the file's own kinematics (its mesh files must be there; where
-            they cannot be read the arm is drawn as capsules and the status line says why).
+        file: the URDF (.urdf, or .xml with a `<robot>` root) or MJCF (.xml) file `robot`
+            was read from: its visual meshes are drawn, posed by the file's own kinematics
+            (its mesh files must be there; where they cannot be read the arm is drawn as
+            capsules and the status line says why).
         tip: the tip link, site or body `robot` was read with (it picks the file's seven
             joints; the default as for `Robot.from_urdf`).
         host: the address to listen on; 127.0.0.1 (default) is this machine only.
