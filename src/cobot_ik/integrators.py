@@ -15,6 +15,9 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import NamedTuple
 
+import jax
+import jax.numpy as jnp
+
 from . import _vec as v
 
 __all__ = ["INTEGRATORS", "Integrator", "euler", "rk4"]
@@ -38,14 +41,23 @@ def euler(rate: Callable, state: tuple, t, dt, first_rate: tuple) -> tuple:
 
 
 def rk4(rate: Callable, state: tuple, t, dt, first_rate: tuple) -> tuple:
-    """Classical fourth-order Runge-Kutta: four evaluations of the law a step."""
-    k2 = rate(v.axpy(dt / 2, first_rate, state), t + dt / 2)
-    k3 = rate(v.axpy(dt / 2, k2, state), t + dt / 2)
-    k4 = rate(v.axpy(dt, k3, state), t + dt)
-    slope = tuple(
-        (a + 2 * b + 2 * c + d) / 6 for a, b, c, d in zip(first_rate, k2, k3, k4, strict=True)
-    )
-    return v.axpy(dt, slope, state)
+    """Classical fourth-order Runge-Kutta: four evaluations of the law a step.
+
+    The three after the first run in a loop of three stages, so that the law is compiled once
+    rather than written out three times (a third of the program and of its compilation time);
+    the sums are those of `state + dt (k1 + 2 k2 + 2 k3 + k4) / 6`, in that order.
+    """
+    dtype = jnp.result_type(*state)
+    offsets = jnp.asarray([dt / 2, dt / 2, dt], dtype)  # where k2, k3, k4 are evaluated
+    weights = jnp.asarray([2, 2, 1], dtype)
+
+    def stage(i, carry):
+        k, total = carry
+        k = rate(v.axpy(offsets[i], k, state), t + offsets[i])
+        return k, tuple(s + weights[i] * x for s, x in zip(total, k, strict=True))
+
+    _, total = jax.lax.fori_loop(0, 3, stage, (first_rate, first_rate))
+    return v.axpy(dt, tuple(s / 6 for s in total), state)
 
 
 INTEGRATORS: dict[str, Integrator] = {
