@@ -99,9 +99,20 @@ def test_sharded_over_two_devices_equals_the_plain_call(sharded_run):
 @pytest.mark.xfail(
     strict=True,
     reason="since the closed-form search (issue 14), optimize_swivel under shard_map differs"
-    " from the plain call by up to 2 ulp in some poses: a known regression, not yet found",
+    " from the plain call by up to 2 ulp in some poses: XLA compiles the two programs"
+    " differently (see the note below)",
 )
 def test_sharded_optimize_swivel_is_bit_exact(sharded_run):
+    """Where the two programs part (found 2026-12-22; 13 iiwa 14 poses as in the script): the
+    search's Newton step, in the joint-limit cost's `(q - mid) / half_range`, which XLA's
+    simplifier turns into `(q - mid) * (1 / half_range)` under `shard_map` and not in the plain
+    call; and XLA's CPU backend contracting `a * b + c` into FMA instructions where the two
+    programs fuse differently. With both removed (the product written out, and
+    `XLA_FLAGS=--xla_cpu_max_isa=AVX`, no FMA) the sharded call equals the plain one bit for
+    bit. The product alone leaves 3 of the 13 poses an ulp or two apart, and it made `solve`
+    on 10,000 poses 17-65% slower (medians of 7 in three alternating rounds; presumably the
+    division had kept XLA from recomputing the joint values in every loop that reads them),
+    so it is not in."""
     assert "equal: optimize_swivel\n" in sharded_run
 
 
