@@ -16,17 +16,30 @@ def law(state, t):
     return (y1 - t * y0, -jnp.sin(y0))
 
 
-def textbook(name, rate, y, t, h):
-    """Euler, or classical Runge-Kutta, as in the books."""
+def euler(rate, y, t, h):
+    return tuple(a + h * b for a, b in zip(y, rate(y, t), strict=True))
+
+
+def rk4(rate, y, t, h):
     k1 = rate(y, t)
-    if name == "euler":
-        return tuple(a + h * b for a, b in zip(y, k1, strict=True))
     k2 = rate(tuple(a + h / 2 * b for a, b in zip(y, k1, strict=True)), t + h / 2)
     k3 = rate(tuple(a + h / 2 * b for a, b in zip(y, k2, strict=True)), t + h / 2)
     k4 = rate(tuple(a + h * b for a, b in zip(y, k3, strict=True)), t + h)
     return tuple(
         a + h * (b + 2 * c + 2 * d + e) / 6 for a, b, c, d, e in zip(y, k1, k2, k3, k4, strict=True)
     )
+
+
+TEXTBOOK = {"euler": euler, "rk4": rk4}
+"""Each integrator as in the books."""
+
+
+def textbook(name, rate, y, t, h):
+    return TEXTBOOK[name](rate, y, t, h)
+
+
+def test_every_registered_integrator_has_its_textbook_formula_here():
+    assert set(INTEGRATORS) == set(TEXTBOOK)
 
 
 def step(name, rate, y, t, h):
