@@ -31,7 +31,9 @@ def load_robot(spec: str, tip: str | None = None, tolerance: float | None = None
     if kind is not None:
         return _description(spec, p, kind, tip, tolerance)
     if tip is not None or tolerance is not None:
-        raise InputError("--tip and --tolerance apply to .urdf and .xml (MJCF) robot files.")
+        raise InputError(
+            "--tip and --tolerance apply to .urdf and .xml (URDF or MJCF) robot files."
+        )
     if spec.lower() in PRESETS:
         return PRESETS[spec.lower()]
     if p.suffix.lower() not in (".toml", ".json"):
