@@ -2,6 +2,7 @@
 
 import collections
 import json
+import logging
 import os
 from pathlib import Path
 
@@ -36,14 +37,25 @@ def pytest_addoption(parser):
 
 
 _COMPILES: list = []
-"""`(test id, jitted function, seconds)` of this process's compilations, with --compile-report
-(a cache hit counts its load, some milliseconds)."""
+"""`(test id, jitted function, seconds, cache key)` of this process's compilations, with
+--compile-report (a cache hit counts its load, some milliseconds; the key of the persistent
+cache's last miss, "" for a hit)."""
 _CURRENT = ["(collection)"]
+_MISSED = [""]  # the key of the last persistent-cache miss, for the compilation that follows
 
 
 def _record_compile(event: str, duration: float, **kwargs) -> None:
     if event == "/jax/core/compile/backend_compile_duration":
-        _COMPILES.append((_CURRENT[0], kwargs.get("fun_name", "?"), duration))
+        _COMPILES.append((_CURRENT[0], kwargs.get("fun_name", "?"), duration, _MISSED[0]))
+        _MISSED[0] = ""
+
+
+class _CacheMisses(logging.Handler):
+    """Keeps the key of each miss of the persistent cache (JAX logs them at DEBUG level)."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        if record.msg.startswith("PERSISTENT COMPILATION CACHE MISS") and record.args:
+            _MISSED[0] = str(record.args[-1])
 
 
 def pytest_runtest_setup(item):
@@ -65,11 +77,14 @@ def pytest_terminal_summary(terminalreporter, config):
         return
     records = [r for f in Path(report).glob("compile-*.json") for r in json.loads(f.read_text())]
     by_function, by_test = collections.defaultdict(list), collections.Counter()
-    for test, function, seconds in records:
+    by_key = collections.defaultdict(list)
+    for test, function, seconds, key in records:
         by_function[function].append(seconds)
         by_test[test] += seconds
+        if key:
+            by_key[key].append((seconds, test))
     write = terminalreporter.write_line
-    total = sum(seconds for _, _, seconds in records)
+    total = sum(record[2] for record in records)
     terminalreporter.section(f"XLA compilation: {total:.0f} s in the test processes")
     write("seconds  compilations over 0.3 s  jitted function")
     for function, times in sorted(by_function.items(), key=lambda x: -sum(x[1]))[:15]:
@@ -77,6 +92,14 @@ def pytest_terminal_summary(terminalreporter, config):
     write("seconds  test")
     for test, seconds in by_test.most_common(15):
         write(f"{seconds:7.1f}  {test}")
+    # The same program compiled again (by both workers at once, or below the cache's minimum
+    # compile time): the seconds after its first compilation.
+    again = {key: runs for key, runs in by_key.items() if len(runs) > 1}
+    wasted = sum(sum(s for s, _ in runs[1:]) for runs in again.values())
+    write(f"compiled more than once: {len(again)} programs, {wasted:.0f} s after the first")
+    for key, runs in sorted(again.items(), key=lambda x: -sum(s for s, _ in x[1][1:]))[:10]:
+        tests = ", ".join(sorted({t.rsplit("::", 1)[-1][:40] for _, t in runs}))
+        write(f"{sum(s for s, _ in runs[1:]):7.1f}  {len(runs)}x {key[:40]}  {tests}")
 
 
 def pytest_configure(config):
@@ -98,6 +121,13 @@ def pytest_configure(config):
     report = config.getoption("compile_report")
     if report:
         jax.monitoring.register_event_duration_secs_listener(_record_compile)
+        compiler = logging.getLogger("jax._src.compiler")
+        compiler.setLevel(logging.DEBUG)
+        compiler.propagate = False  # (its debug lines, not pytest's captured logs)
+        compiler.addHandler(_CacheMisses())
+        warnings = logging.StreamHandler()
+        warnings.setLevel(logging.WARNING)
+        compiler.addHandler(warnings)
         if not hasattr(config, "workerinput"):  # (the controller, before any worker writes)
             Path(report).mkdir(parents=True, exist_ok=True)
             for old in Path(report).glob("compile-*.json"):
