@@ -27,6 +27,10 @@ from helpers import angle_error, random_q
 ROBOT = ck.IIWA14
 SWIVEL, BRANCH = 0.7, 2
 N = 50
+N_SOLVE = 16
+"""Poses of the `solve` runs: a batch of 16 is the compiled search that tests/test_solve.py
+already wrote into the run's compilation cache (each subprocess loads it instead of compiling
+its own for half a minute)."""
 
 TOML_IIWA14 = """\
 name = "my-iiwa14"
@@ -80,11 +84,11 @@ def _inputs(d: Path) -> dict:
     u = np.linspace(0, 1, 21)
     s = u * u * (3 - 2 * u)
     t = 0.5 + u
-    q_solve = random_q(ROBOT, N, seed=12)
+    q_solve = random_q(ROBOT, N_SOLVE, seed=12)
     T_all = np.asarray(
         ck.fk(ROBOT, np.concatenate([q_ik, q_solve, q_a + s[:, None] * (q_b - q_a)]))
     )
-    T_ik, T_solve, T_path = T_all[:N], T_all[N : 2 * N], T_all[2 * N :]
+    T_ik, T_solve, T_path = T_all[:N], T_all[N : N + N_SOLVE], T_all[N + N_SOLVE :]
 
     np.save(d / "poses.npy", T_ik)
     euler = _euler_zyz_of(T_ik[:, :3, :3])
@@ -430,7 +434,7 @@ def test_solve_round_trip(runs, work):
     reports the swivel angle and branch that give its answer."""
     d, data = work
     res = _ok(runs, "solve")
-    assert "limit objective: 50 ok" in res.stdout
+    assert f"limit objective: {N_SOLVE} ok" in res.stdout
     table = np.loadtxt(d / "solve.csv", delimiter=",", skiprows=1)
     q, ok, status = table[:, :7], table[:, 7], table[:, 8].astype(int)
     swivel, branch = table[:, 9], table[:, 10].astype(int)
@@ -451,10 +455,10 @@ def test_solve_nearest_to_seeds_and_any(runs, work):
     pose came from, so the answer is that configuration); --objective any: an in-limit one."""
     d, data = work
     res = _ok(runs, "solve-seed")
-    assert "nearest to the seeds of seeds.npy: 50 ok" in res.stdout
+    assert f"nearest to the seeds of seeds.npy: {N_SOLVE} ok" in res.stdout
     np.testing.assert_allclose(np.load(d / "seed.npy"), data["q_solve"], atol=1e-7)
     res = _ok(runs, "solve-any")
-    assert "any objective: 50 ok" in res.stdout
+    assert f"any objective: {N_SOLVE} ok" in res.stdout
     q = np.load(d / "any.npy")
     assert np.all(np.load(d / "any.status.npy")["ok"])
     assert np.all(q >= np.asarray(ROBOT.q_min)) and np.all(q <= np.asarray(ROBOT.q_max))

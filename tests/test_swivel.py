@@ -53,7 +53,9 @@ def test_obstacle_on_the_elbow_is_avoided():
     elbow = np.asarray(ck.link_frames(ROBOT, q0))[2, :3, 3]  # O3
     obstacle = ck.objectives.SphereObstacles(centers=elbow[None], radii=np.array([0.05]))
     assert float(ck.objectives.clearance(ROBOT, q0, obstacle.centers, obstacle.radii)[0]) < 0
-    out = ck.optimize_swivel(ROBOT, T, obstacle)
+    # The objective of notebook 02 (its numbers are traced: one compiled program for both).
+    objective = ck.objectives.weighted_sum((1.0, ck.limit_cost), (10.0, obstacle))
+    out = ck.optimize_swivel(ROBOT, T, objective)
     gap = float(ck.objectives.clearance(ROBOT, out.q, obstacle.centers, obstacle.radii)[0])
     assert bool(out.ok) and gap > 0
     np.testing.assert_allclose(np.asarray(ck.fk(ROBOT, out.q)), np.asarray(T), atol=1e-12)

@@ -128,14 +128,15 @@ def test_gradients_through_the_tracker_match_finite_differences():
 
 
 def test_a_users_path_class_tracks_like_the_librarys_and_batches_lane_aligned():
-    lines = perturbed_paths(100)
+    lines = perturbed_paths(64)
     user = UserLine(lines.p_start, lines.p_end, lines.euler_start, lines.duration)
     same = lines.replace(euler_end=lines.euler_start)  # the same paths as LinePaths
     a, b = ck.track(ck.PAPER_ARM, user), ck.track(ck.PAPER_ARM, same)
     for x, y in zip(a[1:], b[1:], strict=True):  # autodiff against closed-form rates
         np.testing.assert_allclose(x, y, rtol=0, atol=1e-11)
     # Padded and cut field by field: a path's result is bit for bit the same in a batch of any
-    # length, run as parts on the cores (100 paths) or as one program (37), or alone.
+    # length, run as two parts of 32 on the cores (64 paths; under pytest-xdist one program of
+    # 64, the one that the 37 run in) or as one program (37), or alone.
     short = ck.track(ck.PAPER_ARM, jax.tree.map(lambda x: x[:37], user))
     alone = ck.track(ck.PAPER_ARM, jax.tree.map(lambda x: x[36:37], user))
     for x, y, z in zip(a[1:], short[1:], alone[1:], strict=True):

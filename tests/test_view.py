@@ -139,7 +139,8 @@ def test_a_dragged_target_is_solved_even_while_the_view_warms_up():
 def test_the_scene_shows_the_elbow_circle_and_the_hinges_of_the_branches_that_reach():
     """What a redraw draws, against `ik` and `jacobian` one angle and branch at a time."""
     q = np.asarray(view.home(ROBOT)) + np.array([0.3, 0.2, -0.4, 0.3, 0.5, -0.2, 0.6])
-    T, swivel, branch = ck.fk(ROBOT, q), ck.swivel_of(ROBOT, q), int(ck.branch_of(ROBOT, q))
+    # (the swivel angle a Python float, as the view passes it: the view's compiled program)
+    T, swivel, branch = ck.fk(ROBOT, q), float(ck.swivel_of(ROBOT, q)), int(ck.branch_of(ROBOT, q))
     now = scene.scene(ROBOT, q, T, swivel, branch)
     arm, hinges, elbow, feasible, ghosts, ghosts_ok = (np.asarray(x) for x in now)
     np.testing.assert_allclose(arm[-1], np.asarray(T)[:3, 3], atol=1e-12)  # the tip on the target
