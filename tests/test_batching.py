@@ -139,7 +139,17 @@ def test_track_compiles_one_program_for_batches_of_one_to_sixteen_paths():
     whole = ck.track(ROBOT, paths, steps=11)[1:]
     part = ck.track(ROBOT, jax.tree.map(lambda x: x[3:8], paths), steps=11)[1:]
     one = ck.track(ROBOT, jax.tree.map(lambda x: x[15:], paths), steps=11)[1:]
+    # and its numbers as NumPy scalars and 0-d arrays instead of Python numbers
+    numbers = dict(
+        swivel=np.float64(0.0),
+        branch=np.int64(0),
+        gain=np.asarray(tracking.DEFAULT_GAIN),
+        eps0=np.float64(tracking.DEFAULT_EPS0),
+        w0=jnp.asarray(tracking.DEFAULT_W0),
+    )
+    typed = ck.track(ROBOT, paths, steps=11, **numbers)[1:]
     assert tracking._track_call._cache_size() == 1
+    _assert_same(jax.tree.map(np.asarray, typed), jax.tree.map(np.asarray, whole))
     _assert_same(jax.tree.map(np.asarray, part), jax.tree.map(lambda x: np.asarray(x)[3:8], whole))
     _assert_same(jax.tree.map(np.asarray, one), jax.tree.map(lambda x: np.asarray(x)[15:], whole))
 

@@ -208,7 +208,11 @@ def track(
     if q0 is not None:
         q0 = _checks.joints(q0, "q0", dtype=dtype)
     else:
-        _checks.branch(branch)
+        branch = _checks.branch(branch)
+    # The numbers as arrays of the path's dtype: a Python float, a NumPy scalar and an array
+    # then run one compiled program (a Python float is weakly typed, and compiled one of its
+    # own: 6-7 s).
+    swivel, gain, eps0, w0 = (jnp.asarray(x, dtype) for x in (swivel, gain, eps0, w0))
     # A concrete robot is compiled in as constants, whether `track` is called as it is or
     # under an outer `jit` that closes over the robot: the same program either way (and XLA
     # folds the identity base and tool, unit signs and zero offsets away).
