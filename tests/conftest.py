@@ -54,7 +54,8 @@ class _CacheMisses(logging.Handler):
     """Keeps the key of each miss of the persistent cache (JAX logs them at DEBUG level)."""
 
     def emit(self, record: logging.LogRecord) -> None:
-        if record.msg.startswith("PERSISTENT COMPILATION CACHE MISS") and record.args:
+        miss = isinstance(record.msg, str) and record.msg.startswith("PERSISTENT COMPILATION")
+        if miss and "MISS" in record.msg and record.args:
             _MISSED[0] = str(record.args[-1])
 
 
