@@ -212,7 +212,10 @@ def track(
     # The numbers as arrays of the path's dtype: a Python float, a NumPy scalar and an array
     # then run one compiled program (a Python float is weakly typed, and compiled one of its
     # own: 6-7 s).
-    swivel, gain, eps0, w0 = (jnp.asarray(x, dtype) for x in (swivel, gain, eps0, w0))
+    swivel, gain, eps0, w0 = (
+        _checks.float_array(x, name, dtype)
+        for x, name in ((swivel, "swivel"), (gain, "gain"), (eps0, "eps0"), (w0, "w0"))
+    )
     # A concrete robot is compiled in as constants, whether `track` is called as it is or
     # under an outer `jit` that closes over the robot: the same program either way (and XLA
     # folds the identity base and tool, unit signs and zero offsets away).
