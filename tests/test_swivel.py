@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 import cobot_ik as ck
+from cobot_ik import swivel
 
 from helpers import random_poses, random_q, reference_minimum
 
@@ -55,10 +56,21 @@ def test_obstacle_on_the_elbow_is_avoided():
     assert float(ck.objectives.clearance(ROBOT, q0, obstacle.centers, obstacle.radii)[0]) < 0
     # The objective of notebook 02 (its numbers are traced: one compiled program for both).
     objective = ck.objectives.weighted_sum((1.0, ck.limit_cost), (10.0, obstacle))
+    jax.clear_caches()  # (counts this test's programs only)
     out = ck.optimize_swivel(ROBOT, T, objective)
     gap = float(ck.objectives.clearance(ROBOT, out.q, obstacle.centers, obstacle.radii)[0])
     assert bool(out.ok) and gap > 0
     np.testing.assert_allclose(np.asarray(ck.fk(ROBOT, out.q)), np.asarray(T), atol=1e-12)
+    # The weight written as an int, a NumPy scalar or a 0-d array: the same program, the same
+    # answer bit for bit (a Python float is weakly typed under jit and compiled a program of
+    # its own, ~25 s here).
+    for weight in (10, np.float64(10), np.asarray(10.0), jnp.asarray(10.0)):
+        again = ck.optimize_swivel(
+            ROBOT, T, ck.objectives.weighted_sum((1, ck.limit_cost), (weight, obstacle))
+        )
+        for got, want in zip(again, out, strict=True):
+            np.testing.assert_array_equal(np.asarray(got), np.asarray(want))
+    assert swivel._optimize_jit._cache_size() == 1
 
 
 def test_weighted_objective_and_float32():

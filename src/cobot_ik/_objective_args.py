@@ -21,11 +21,28 @@ def is_dynamic(leaf) -> bool:
     return isinstance(leaf, jax.Array | np.ndarray | float | int) and not isinstance(leaf, bool)
 
 
-def split_objective(objective):
+def _as_traced(leaf, dtype):
+    if dtype is None or isinstance(leaf, int):
+        return leaf
+    weak = type(leaf) is float or (
+        isinstance(leaf, jax.Array) and leaf.weak_type and jnp.issubdtype(leaf.dtype, jnp.floating)
+    )
+    if weak:
+        return jnp.asarray(leaf, dtype)
+    return jnp.asarray(leaf)  # (NumPy numbers: the same program as JAX arrays of their dtype)
+
+
+def split_objective(objective, dtype=None):
     """`(dynamic leaves, static key)` of an objective pytree: numbers are traced, anything else
-    (plain functions) is part of the static key."""
+    (plain functions) is part of the static key.
+
+    With `dtype` (the poses'), the numbers become JAX arrays, weakly typed floats (Python
+    floats, `jnp.asarray(10.0)`) of that dtype: under `jit` a weakly typed number compiles a
+    program of its own, so `10.0` and `np.float64(10)` would compile two (the objectives cast
+    their numbers to the joints' dtype, so the values are the same). NumPy numbers keep their
+    dtype, Python ints stay as they are."""
     leaves, treedef = jax.tree.flatten(objective)
-    dynamic = [leaf if is_dynamic(leaf) else None for leaf in leaves]
+    dynamic = [_as_traced(leaf, dtype) if is_dynamic(leaf) else None for leaf in leaves]
     static = tuple(None if is_dynamic(leaf) else leaf for leaf in leaves)
     return dynamic, (treedef, static)
 

@@ -251,7 +251,7 @@ def optimize_profile(
     if np.ndim(path.duration) != 0:
         raise ValueError("optimize_profile takes one path (a scalar duration); vmap for more.")
     optimizer = _default_profile_optimizer(steps) if optimizer is None else optimizer
-    dynamic, key = split_objective(objective)
+    dynamic, key = split_objective(objective, jnp.result_type(float))
     if max_speed is None:
         limits = _speed_limits(robot.qd_max, "the robot's qd_max")
     else:

@@ -318,7 +318,7 @@ def solve(
     settings = (key, int(grid), int(restarts), int(steps))
 
     def best(T, objective):
-        inputs = (robot, T, split_objective(objective)[0])
+        inputs = (robot, T, split_objective(objective, T.dtype)[0])
         return _implicit.solved(_solve_jit, key, inputs, *settings)
 
     return _checked(_bucketed(best, T, objective), T)
@@ -375,7 +375,7 @@ def optimize_swivel(
     settings = (key, int(grid), int(restarts), int(steps))
 
     def best(T, objective, branch):
-        inputs = (robot, T, split_objective(objective)[0])
+        inputs = (robot, T, split_objective(objective, T.dtype)[0])
         return _implicit.solved(_optimize_jit, key, inputs, branch, *settings)
 
     return _checked(_bucketed(best, T, objective, branch), T)
@@ -419,5 +419,5 @@ def swivel_grid(robot: Robot, T, n: int, objective=limit_cost, *, branch=0) -> S
     branch = jnp.broadcast_to(branch, jnp.broadcast_shapes(branch.shape, T.shape[:-2]))
     T = jnp.broadcast_to(T, (*branch.shape, 4, 4))
     per_pose_numbers(objective, T.shape[:-2])  # checks the per-pose numbers (shape, finite)
-    dynamic, key = split_objective(objective)
+    dynamic, key = split_objective(objective, T.dtype)
     return _grid(robot, T, branch, int(n), dynamic, key)

@@ -87,7 +87,8 @@ def weighted_sum(*pairs: tuple[float, Callable]) -> WeightedSum:
     """Combine objectives: `weighted_sum((w1, f1), (w2, f2), ...)` is `Σ_j w_j f_j(robot, q)`.
 
     Args:
-        pairs: `(weight, objective)` pairs; `objective(robot, q) -> (...)` is any objective of
+        pairs: `(weight, objective)` pairs (an integer weight is taken as a float);
+            `objective(robot, q) -> (...)` is any objective of
             this module (plain function, dataclass, another `WeightedSum`) or a function of
             the same signature.
 
@@ -103,6 +104,8 @@ def weighted_sum(*pairs: tuple[float, Callable]) -> WeightedSum:
         weight, term = pair
         if _checks.is_numeric(weight) and np.ndim(weight) != 0:
             raise ValueError(f"weighted_sum weight {i} must be a scalar, got {weight!r}.")
+        if isinstance(weight, int | np.integer) and not isinstance(weight, bool):
+            weight = float(weight)  # (a weight of 10 and of 10.0 run the same program)
         weights.append(weight)
         terms.append(term)
     return WeightedSum(tuple(weights), tuple(terms))
