@@ -223,32 +223,51 @@ def pose_matrix(frame: Frame, p: Vec) -> jax.Array:
 # --- materialisation ----------------------------------------------------------------------------
 
 _MATERIALIZE_MIN = 8
-"""Below this many elements per array the conditional costs more than the recomputation."""
+"""Below this many elements per array the conditional costs more than the recomputation (in a
+program without derivatives; see `materialize`)."""
 
 
-def _materialize_impl(tree):
-    leaves = jax.tree.leaves(tree)
-    if max(x.size for x in leaves) < _MATERIALIZE_MIN:  # (sizes here include any vmapped axis)
-        return tree
-    # A data-dependent predicate (False only for NaN) that XLA cannot fold (`x == x` folds to
-    # True for integers and booleans: a tree of those is read as float); both branches return
-    # the values, so the result is the input either way.
+def _keep(leaves) -> jax.Array:
+    """A data-dependent True (False only for NaN) that XLA cannot fold (`x == x` folds to True
+    for integers and booleans: a tree of those is read as float)."""
     floating = [x for x in leaves if jnp.issubdtype(x.dtype, jnp.floating)]
     first = (floating or [jnp.asarray(leaves[0], jnp.float32)])[0]
     first = first.ravel()[0] if first.size else jnp.zeros((), first.dtype)
-    keep = first == first
+    return first == first
+
+
+def _stored(keep, tree):
+    # Both branches return the values, so the result is the input either way.
     return jax.lax.cond(keep, lambda t: t, lambda t: jax.tree.map(jnp.copy, t), tree)
+
+
+def _materialize_impl(tree, least: int):
+    leaves = jax.tree.leaves(tree)
+    if max(x.size for x in leaves) < least:  # (sizes here include any vmapped axis)
+        return tree
+    return _stored(_keep(leaves), tree)
 
 
 @jax.custom_batching.custom_vmap
 def _materialize_vmappable(tree):
-    return _materialize_impl(tree)
+    return _materialize_impl(tree, _MATERIALIZE_MIN)
 
 
 @_materialize_vmappable.def_vmap
 def _materialize_vmap_rule(axis_size, in_batched, tree):
     del axis_size
-    return _materialize_impl(tree), in_batched[0]
+    return _materialize_impl(tree, _MATERIALIZE_MIN), in_batched[0]
+
+
+@jax.custom_batching.custom_vmap
+def _materialize_any_size(tree):
+    return _materialize_impl(tree, 0)
+
+
+@_materialize_any_size.def_vmap
+def _materialize_any_size_vmap_rule(axis_size, in_batched, tree):
+    del axis_size
+    return _materialize_impl(tree, 0), in_batched[0]
 
 
 def materialize(tree):
@@ -259,8 +278,14 @@ def materialize(tree):
     `atan2` and `sincos` here) or written once (expensive ones). Through a long chain of
     shared subexpressions the recomputation multiplies the work several times over. A
     conditional is opaque to fusion, so its operands are computed once and stored; this cuts
-    the chain into stages. Transparent to `jit`, `vmap` and autodiff (the tangent passes by).
-    Tiny arrays (fewer than `_MATERIALIZE_MIN` elements) are passed through unchanged.
+    the chain into stages. Transparent to `jit`, `vmap` and autodiff.
+
+    Without derivatives, tiny arrays (fewer than `_MATERIALIZE_MIN` elements) are passed through
+    unchanged. Under differentiation the values and their tangents are both stored, at every
+    size: a derivative's program (reverse mode through `lax.scan` above all) otherwise
+    recomputes the chain in every consumer of every cotangent. `jax.value_and_grad` of `track`
+    with respect to the robot, one path of 51 steps (2 cores): 56 s to compile and 105 ms a
+    call before, 14 s and 7.5 ms with the tangents stored.
     """
     return _materialize(tree)
 
@@ -273,7 +298,25 @@ def _materialize(tree):
 @_materialize.defjvp
 def _materialize_jvp(primals, tangents):
     (tree,), (tangent,) = primals, tangents
-    return _materialize(tree), tangent
+    # The tangents' conditional takes its predicate from the values (a predicate computed from
+    # a tangent could not be transposed); float0 tangents (of integer values) pass by.
+    leaves, treedef = jax.tree.flatten(tangent)
+    live = [i for i, t in enumerate(leaves) if np.dtype(t.dtype) != jax.dtypes.float0]
+    if live:
+        stored = _stored(_keep(jax.tree.leaves(tree)), [leaves[i] for i in live])
+        for i, t in zip(live, stored, strict=True):
+            leaves[i] = t
+    return _materialize_always(tree), jax.tree.unflatten(treedef, leaves)
+
+
+@jax.custom_jvp
+def _materialize_always(tree):
+    return _materialize_any_size(tree)
+
+
+@_materialize_always.defjvp
+def _materialize_always_jvp(primals, tangents):
+    return _materialize_always(primals[0]), tangents[0]
 
 
 # --- stacks of arrays along a leading axis ----------------------------------------------------
