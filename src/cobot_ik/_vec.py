@@ -248,26 +248,24 @@ def _materialize_impl(tree, least: int):
     return _stored(_keep(leaves), tree)
 
 
-@jax.custom_batching.custom_vmap
-def _materialize_vmappable(tree):
-    return _materialize_impl(tree, _MATERIALIZE_MIN)
+def _vmappable(least: int):
+    """`_materialize_impl(tree, least)`, applied to the whole batch under `vmap` (so that the
+    predicate stays one scalar and the conditional a conditional)."""
+
+    @jax.custom_batching.custom_vmap
+    def store(tree):
+        return _materialize_impl(tree, least)
+
+    @store.def_vmap
+    def _(axis_size, in_batched, tree):
+        del axis_size
+        return _materialize_impl(tree, least), in_batched[0]
+
+    return store
 
 
-@_materialize_vmappable.def_vmap
-def _materialize_vmap_rule(axis_size, in_batched, tree):
-    del axis_size
-    return _materialize_impl(tree, _MATERIALIZE_MIN), in_batched[0]
-
-
-@jax.custom_batching.custom_vmap
-def _materialize_any_size(tree):
-    return _materialize_impl(tree, 0)
-
-
-@_materialize_any_size.def_vmap
-def _materialize_any_size_vmap_rule(axis_size, in_batched, tree):
-    del axis_size
-    return _materialize_impl(tree, 0), in_batched[0]
+_materialize_vmappable = _vmappable(_MATERIALIZE_MIN)
+_materialize_any_size = _vmappable(0)
 
 
 def materialize(tree):
