@@ -31,9 +31,10 @@ import numpy as np
 from jax.custom_derivatives import SymbolicZero
 
 from . import _checks
-from ._math import tolerances
+from ._math import sincos, tolerances
 from ._objective_args import objective_of
 from .analytic import ik_one_branch
+from .closed_form import branch_joints_at, branch_rates, coefficients, dh_angles_at, dh_rates_at
 
 __all__ = ["Live", "float0_like", "live", "middle_tangent", "optimum_tangent", "solved"]
 
@@ -89,8 +90,36 @@ def float0_like(x):
 
 
 def _q_of(x, theta, branch):
+    """`q (..., 7)` of `branch` at `theta` by `ik` (for the middle of an interval, whose
+    derivative program is smaller so than by the closed form: 5-6 s to compile against 7-8)."""
     robot, T, _ = x
     return ik_one_branch(robot.astype(T.dtype), T, theta, branch).q
+
+
+def _closed_form(x, theta):
+    """The robot in T's dtype, the closed form's coefficients (`closed_form`) of x = (robot,
+    T, dynamic), and the cosine and sine of `theta`."""
+    robot, T, _ = x
+    robot = robot.astype(T.dtype)
+    s, c = sincos(theta)
+    return robot, coefficients(robot, T), c, s
+
+
+def _joints(x, theta, branch):
+    """`q (..., 7)` of `branch` at the swivel angle `theta`: the closed form, whose
+    coefficients are computed once, so that differentiating along θ does not pass through
+    them (the same values as `ik`, and the same derivatives along x, also off SE(3))."""
+    robot, k, c, s = _closed_form(x, theta)
+    q = branch_joints_at(robot, dh_angles_at(k, c, s), branch)
+    return jnp.stack(jnp.broadcast_arrays(*q), axis=-1)
+
+
+def _curvature(x, theta, branch):
+    """`q_θθ (..., 7)` of `branch` at `theta`, in closed form (a value only: it is the second
+    θ-derivative of `_joints` on SE(3), not its derivative along x off it)."""
+    robot, k, c, s = _closed_form(x, theta)
+    q_tt = branch_rates(robot, dh_rates_at(k, c, s)[1], branch)
+    return jnp.stack(jnp.broadcast_arrays(*q_tt), axis=-1)
 
 
 def _end_tangent(robot, q, q_theta, q_dot):
@@ -111,14 +140,13 @@ def optimum_tangent(phi, x: Live, theta, branch, lo, hi, ok):
     `phi(x, q)` is the objective with its numbers taken from x."""
     dtype = theta.dtype
     tiny = tolerances(dtype).limit
-    ones = jnp.ones_like(theta)
     primal = x.primal
 
-    def q_and_rate(x, t):
-        return jax.jvp(lambda t: _q_of(x, t, branch), (t,), (ones,))
-
-    (q, q_t), (q_x, q_tx) = x.jvp(lambda x: q_and_rate(x, theta))
-    q_tt = jax.jvp(lambda t: q_and_rate(primal, t)[1], (theta,), (ones,))[1]
+    ones = jnp.ones_like(theta)
+    (q, q_t), (q_x, q_tx) = x.jvp(
+        lambda x: jax.jvp(lambda t: _joints(x, t, branch), (theta,), (ones,))
+    )
+    q_tt = _curvature(primal, theta, branch)
 
     def slope(x, q, q_t):
         """F_θ = f_q · q_θ."""
