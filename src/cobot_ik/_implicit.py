@@ -2,9 +2,9 @@
 
 `swivel.solve` and `swivel.optimize_swivel` find θ* by a search that is not differentiated;
 their `custom_jvp` rules call the search on the primal values (the same compiled program as a
-call without derivatives) and add the tangents computed here, from the analytic IK at the
-angle found: `q(θ, x) = ik(robot, T, θ, branch).q`, x the robot, the poses and the objective's
-numbers, `F(θ, x) = f(x, q(θ, x))`.
+call without derivatives) and add the tangents computed here, from the IK at the angle found,
+`q(θ, x) = ik(robot, T, θ, branch).q` (or its closed form, `closed_form`: the same values),
+x the robot, the poses and the objective's numbers, `F(θ, x) = f(x, q(θ, x))`.
 
 - Interior optimum: `F_θ(θ*(x), x) = 0`, so `dθ* = -dF_θ / F_θθ`, with
   `dF_θ = d/dx [f_q · q_θ] dx` and `F_θθ = q_θᵀ f_qq q_θ + f_q · q_θθ`.
@@ -12,8 +12,14 @@ numbers, `F(θ, x) = f(x, q(θ, x))`.
   `dθ* = -(q_j,x dx) / q_j,θ`.
 - The middle of an interval (`solve(..., objective=None)`): the mean of its ends' derivatives.
 
-Then `dq = q_θ dθ* + q_x dx`. The IK is differentiated once along x (with its θ-derivative
-inside: one mixed second-order pass) and twice along θ; the objective twice. Tangents that are
+Then `dq = q_θ dθ* + q_x dx`. At an optimum the closed form is differentiated once along x,
+with its θ-derivative inside (one mixed second-order pass, which reaches the pose's
+coefficients once: θ enters after them), and `q_θθ` is its closed-form value
+(`closed_form.dh_rates_at`); the objective is differentiated twice. Against differentiating
+`ik` twice this divides the time to compile a gradient of `solve` by about 2.5 (iiwa 14, one
+pose, `limit_cost`, after the search: 19-24 s -> 8-9 s with respect to the poses or the robot).
+At the middle of an interval `ik` is differentiated once along x and once along θ (its
+program is the smaller there: 5 s against 7-8 s by the closed form). Tangents that are
 symbolic zeros (a robot or objective not differentiated) are left out of the program.
 
 `solved` attaches these tangents to a search's answer as a `custom_jvp` (forward and reverse
@@ -90,8 +96,8 @@ def float0_like(x):
 
 
 def _q_of(x, theta, branch):
-    """`q (..., 7)` of `branch` at `theta` by `ik` (for the middle of an interval, whose
-    derivative program is smaller so than by the closed form: 5-6 s to compile against 7-8)."""
+    """`q (..., 7)` of `branch` at `theta` by `ik` (for the middle of an interval: see the
+    module doc)."""
     robot, T, _ = x
     return ik_one_branch(robot.astype(T.dtype), T, theta, branch).q
 
