@@ -1,5 +1,6 @@
 """Failures that would be silent or contagious: process-wide state, switches and bad settings."""
 
+import dataclasses
 import os
 import re
 import signal
@@ -15,6 +16,8 @@ import pytest
 
 import cobot_ik as ck
 from cobot_ik.cli import main
+
+from helpers import UserLine
 
 SWITCH = textwrap.dedent(
     """
@@ -62,6 +65,19 @@ def test_switching_x64_after_track_keeps_every_preset_working():
 PATH = ck.paper.rectilinear().path
 EYE = np.broadcast_to(np.eye(4), (3, 4, 4))
 
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class Stretched(UserLine):
+    """A user's path whose poses are not rigid: the rotation scaled by 2."""
+
+    def pose(self, t):
+        T = super().pose(t)
+        return T.at[..., :3, :3].multiply(2.0)
+
+
+STRETCHED = Stretched(PATH.p_start, PATH.p_end, PATH.euler_start, PATH.duration)
+
 # (id, call, a piece of the message): each refused with one line, before any work.
 REFUSED = [
     ("path-field-of-2", lambda: ck.track(ck.PAPER_ARM, PATH.replace(p_start=np.zeros(2))),
@@ -89,6 +105,8 @@ REFUSED = [
     ("steps-fraction", lambda: ck.track(ck.PAPER_ARM, PATH, steps=1.5), "steps must be"),
     ("swivel-nan", lambda: ck.track(ck.PAPER_ARM, PATH, swivel=np.nan), "swivel must be finite"),
     ("dt-inf", lambda: ck.track(ck.PAPER_ARM, PATH, dt=np.inf), "dt must be a positive finite"),
+    ("first-pose-not-rigid", lambda: ck.track(ck.PAPER_ARM, STRETCHED, steps=3),
+     "Stretched.pose(0), the start: T[..., :3, :3] must be a rotation matrix"),
     ("null-space-shape", lambda: ck.track(ck.PAPER_ARM, PATH, steps=3, null_space=lambda r, q: q),
      "null_space(robot, q) must return (..., 4)"),
     ("sampled-times-nan", lambda: ck.SampledPath.from_poses([0.0, np.nan, 2.0], EYE),

@@ -41,9 +41,11 @@ from ._batch import (
     unflatten,
 )
 from ._dls import METHODS, Gains, JointLimitAvoidance, ManipulabilityIncrease
+from ._scan import scan_steps
 from .analytic import ik
 from .integrators import INTEGRATORS
 from .robot import Robot, batch_shape
+from .status import Status
 from .trajectory import batchable, check_path, cut_paths, pad_paths
 
 __all__ = [
@@ -216,6 +218,8 @@ def track(
         _checks.float_array(x, name, dtype)
         for x, name in ((swivel, "swivel"), (gain, "gain"), (eps0, "eps0"), (w0, "w0"))
     )
+    if q0 is not None:  # (they only choose the default q0: calls that differ in them alone
+        swivel = branch = None  # run one program)
     # A concrete robot is compiled in as constants, whether `track` is called as it is or
     # under an outer `jit` that closes over the robot: the same program either way (and XLA
     # folds the identity base and tool, unit signs and zero offsets away).
@@ -231,7 +235,34 @@ def track(
         k = parts(math.prod(batch), jax.tree.leaves((robot, inputs)))
         if k > 1 or math.prod(batch) <= BUCKETED:
             return _track_parts(constant, inputs, options, batch, k)
-    return _track_call(None, constant, inputs, options)
+    return _track_call(None, constant, _started(constant, inputs), options)
+
+
+def _started(constant: _Constant, inputs: tuple) -> tuple:
+    """`inputs` with the default q0, the analytic IK of the path's first pose, computed (where
+    all is concrete) in a program of its own (`_start`), and swivel and branch then None:
+    `_track_call`'s program holds only the tracker (a one-path `track` compiles in 6-6.7 s
+    rather than 9.6-9.8), the same whether q0 is given or not. Under an outer `jit`,
+    `_track_call` computes it: the same numbers (`tests/test_sharding`)."""
+    path, q0, swivel, branch, *gains = inputs
+    if q0 is not None or not _checks.is_concrete(inputs):
+        return inputs
+    q0, status = _start(constant, path, swivel, branch)
+    if np.any(np.asarray(status) & int(Status.INVALID_INPUT)):  # (swivel, branch are checked)
+        zero = jnp.asarray(0.0, q0.dtype)
+        try:
+            _checks.pose_values(_pose(path, zero), "T")
+        except ValueError as err:
+            raise ValueError(f"{type(path).__name__}.pose(0), the start: {err}") from None
+    return (path, q0, None, None, *gains)
+
+
+@functools.partial(jax.jit, static_argnums=0)
+def _start(constant: _Constant, path, swivel, branch) -> tuple[jax.Array, jax.Array]:
+    """`ik(robot, path.pose(0), swivel, branch)`'s q and status, the robot compiled in."""
+    zero = jnp.asarray(0.0, jnp.result_type(*jax.tree.leaves(path)))
+    sol = ik(constant.robot, path.pose(zero), swivel, branch)
+    return sol.q, sol.status
 
 
 if track.__doc__:  # (None under python -OO)
@@ -257,11 +288,13 @@ def _aligned(robot: Robot, path, batch: tuple) -> bool:
 
 def _padded(path, q0, swivel, branch, batch: tuple, m: int) -> tuple:
     """The path(s) and starts broadcast to `batch`, flattened and padded to `m` by repeating
-    the last (`_batch.flatten_pad`); q0 (if given), swivel and branch without batch axes stay
-    as they are (they broadcast)."""
+    the last (`_batch.flatten_pad`); q0, swivel and branch without batch axes stay as they
+    are (they broadcast), None as None."""
     pad = functools.partial(flatten_pad, batch=batch, m=m, keep_unbatched=True)
-    q0 = None if q0 is None else pad(q0, core_ndim=1)
-    return pad_paths(path, batch, m), q0, pad(swivel, core_ndim=0), pad(branch, core_ndim=0)
+    q0, swivel, branch = (
+        None if x is None else pad(x, core_ndim=c) for x, c in ((q0, 1), (swivel, 0), (branch, 0))
+    )
+    return pad_paths(path, batch, m), q0, swivel, branch
 
 
 BUCKETED = 64
@@ -276,7 +309,8 @@ def _track_parts(constant, inputs, options, batch: tuple, k: int) -> TrackResult
     `k > 1`; the same numbers as the whole batch in one call (padded inside it)."""
     path, q0, swivel, branch, gain, eps0, w0 = inputs
     rows = bucket_length(-(-math.prod(batch) // k), largest=BUCKETED)
-    path, q0, swivel, branch = _padded(path, q0, swivel, branch, batch, rows * k)
+    padded = (*_padded(path, q0, swivel, branch, batch, rows * k), gain, eps0, w0)
+    path, q0, swivel, branch = _started(constant, padded)[:4]
 
     def part(i: int) -> tuple:
         start, stop = i * rows, (i + 1) * rows
@@ -355,52 +389,6 @@ def _track_call(robot, constant, inputs, options: TrackOptions):
     return TrackResult(result.t, *(unflatten(x, batch) for x in result[1:]))
 
 
-def _speed_ratio(qd: jax.Array, qd_max: jax.Array) -> jax.Array:
-    """`(..., n)` the largest `|qd_i| / qd_max_i` over the joints of `qd (..., n, 7)`, with
-    `qd_max (..., 7)` (rad/s, inf: no limit, a ratio of 0)."""
-    return jnp.max(jnp.abs(qd) / qd_max[..., None, :], axis=-1)
-
-
-def _scan_steps(step, carry, times, q0, keep, qd_max) -> TrackResult:
-    """`lax.scan` of `step(carry, t) -> (carry, (q, qd, *scalars))` over `times`, into a
-    `TrackResult` whose batch is the first `keep` rows of `q0`'s (all of them if None), with
-    the speed ratio of `qd` to `qd_max (..., 7)`.
-
-    With a batch, q and qd are written at every step into buffers of the result's layout
-    `(..., n, 7)`, the carry of the loop, updated in place: stacking the scan's `(n, ...)`
-    outputs and moving the step axis after the batch afterwards is a strided pass over all of
-    them, which cost a third of a 1,000-path run (3,001 steps). One path's joints are the scan's
-    outputs, stacked at the end (XLA updated a one-path buffer, or the scan's output of stacked
-    rows, in a loop over all of it: 1.7 ms a step). The scalars are the scan's outputs,
-    transposed at the end (a 2-D transpose).
-    """
-    steps, batch, rows = times.shape[0], q0.shape[:-1], slice(keep)
-    shape = batch if keep is None else (keep,)
-
-    def stack(joints):  # `(*batch, 7)`, or `(steps, 7)` from one path's scan outputs
-        joints = jnp.broadcast_arrays(*joints)
-        return jnp.broadcast_to(jnp.stack(joints, -1), (*(batch or joints[0].shape), 7))
-
-    def write(buffer, joints, i):
-        row = stack(joints)[rows][..., None, :]
-        return jax.lax.dynamic_update_slice(buffer, row, (0,) * len(shape) + (i, 0))
-
-    def body(state, x):
-        inner, buffers = state
-        i, t = x
-        inner, (q, qd, *scalars) = step(inner, t)
-        if not batch:
-            return (inner, buffers), (q, qd, *scalars)
-        return (inner, (write(buffers[0], q, i), write(buffers[1], qd, i))), scalars
-
-    # (like q0, so that under `shard_map` the buffers vary along the mesh as q0 does)
-    buffers = tuple(jnp.zeros_like(q0, shape=(*shape, steps, 7)) for _ in range(2)) if batch else ()
-    (_, buffers), outs = jax.lax.scan(body, (carry, buffers), (jnp.arange(steps), times))
-    q, qd, *scalars = (*buffers, *outs) if batch else (stack(outs[0]), stack(outs[1]), *outs[2:])
-    scalars = (jnp.moveaxis(jnp.broadcast_to(x, (steps, *batch)), 0, -1)[rows] for x in scalars)
-    return TrackResult(times, q, qd, *scalars, _speed_ratio(qd, qd_max))
-
-
 @functools.partial(jax.jit, static_argnames=("options", "keep"))
 def _run(robot, path, q0, gains: Gains, options: TrackOptions, keep):
     """The scan of `options.method`'s step over the time steps, into a `TrackResult`."""
@@ -410,4 +398,4 @@ def _run(robot, path, q0, gains: Gains, options: TrackOptions, keep):
     law = METHODS[options.method]
     integrator = INTEGRATORS[options.integrator]
     step = law.make_step(robot, path, gains, options.null_space, integrator, options.dt)
-    return _scan_steps(step, law.start(q0), times, q0, keep, robot.qd_max)
+    return TrackResult(*scan_steps(step, law.start(q0), times, q0, keep, robot.qd_max))
