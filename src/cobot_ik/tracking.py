@@ -204,8 +204,7 @@ def track(
         if not _checks.is_concrete(path.duration):
             raise ValueError("path.duration is traced: give the number of steps as `steps=`.")
         steps = round(float(np.max(np.asarray(path.duration))) / dt) + 1
-    zero = jnp.asarray(0.0, jnp.result_type(*jax.tree.leaves(path)))
-    T_start = jax.eval_shape(_pose, path, zero)
+    T_start = jax.eval_shape(_pose, path, _zero(path))
     dtype = T_start.dtype
     if q0 is not None:
         q0 = _checks.joints(q0, "q0", dtype=dtype)
@@ -249,9 +248,8 @@ def _started(constant: _Constant, inputs: tuple) -> tuple:
         return inputs
     q0, status = _start(constant, path, swivel, branch)
     if np.any(np.asarray(status) & int(Status.INVALID_INPUT)):  # (swivel, branch are checked)
-        zero = jnp.asarray(0.0, q0.dtype)
         try:
-            _checks.pose_values(_pose(path, zero), "T")
+            _checks.pose_values(_pose(path, _zero(path)), "T")
         except ValueError as err:
             raise ValueError(f"{type(path).__name__}.pose(0), the start: {err}") from None
     return (path, q0, None, None, *gains)
@@ -259,10 +257,19 @@ def _started(constant: _Constant, inputs: tuple) -> tuple:
 
 @functools.partial(jax.jit, static_argnums=0)
 def _start(constant: _Constant, path, swivel, branch) -> tuple[jax.Array, jax.Array]:
-    """`ik(robot, path.pose(0), swivel, branch)`'s q and status, the robot compiled in."""
-    zero = jnp.asarray(0.0, jnp.result_type(*jax.tree.leaves(path)))
-    sol = ik(constant.robot, path.pose(zero), swivel, branch)
+    """`_first_ik`'s q and status, the robot compiled in."""
+    sol = _first_ik(constant.robot, path, swivel, branch)
     return sol.q, sol.status
+
+
+def _first_ik(robot: Robot, path, swivel, branch):
+    """`ik(robot, path.pose(0), swivel, branch)`: the default q0 of `track`."""
+    return ik(robot, path.pose(_zero(path)), swivel, branch)
+
+
+def _zero(path) -> jax.Array:
+    """t = 0 in the path's dtype."""
+    return jnp.asarray(0.0, jnp.result_type(*jax.tree.leaves(path)))
 
 
 if track.__doc__:  # (None under python -OO)
@@ -369,8 +376,7 @@ def _track_call(robot, constant, inputs, options: TrackOptions):
     path, q0, swivel, branch, gain, eps0, w0 = jax.lax.optimization_barrier(inputs)
     if constant is not None:
         robot = constant.robot
-    zero = jnp.asarray(0.0, jnp.result_type(*jax.tree.leaves(path)))
-    batch = _batch_shape(jax.eval_shape(_pose, path, zero).shape[:-2], q0, swivel, branch)
+    batch = _batch_shape(jax.eval_shape(_pose, path, _zero(path)).shape[:-2], q0, swivel, branch)
     # The library's paths run lane-aligned (`_batch`): each path's result is then bit for bit
     # the same in a batch of any length, which makes chunked and sharded runs exact. One path
     # is tracked as it is, for latency.
@@ -380,7 +386,7 @@ def _track_call(robot, constant, inputs, options: TrackOptions):
         path, q0, swivel, branch = _padded(path, q0, swivel, branch, batch, m)
         path, q0 = v.materialize(path), None if q0 is None else v.materialize(q0)
     if q0 is None:
-        q0 = ik(robot, path.pose(zero), swivel, branch).q
+        q0 = _first_ik(robot, path, swivel, branch).q
     q0 = jnp.broadcast_to(q0, ((m,) if aligned else batch) + (7,))
     keep = math.prod(batch) if aligned else None  # (the padding is not written out)
     result = _run(robot, path, q0, Gains(gain, eps0, w0), options, keep)
