@@ -1,19 +1,22 @@
-"""The benchmark suite: analytic IK, tracking, swivel choice and memory, against references.
+"""The benchmark suite: analytic IK, tracking, swivel choice, memory, latency, against references.
 
-    python benchmarks/run.py [--quick] [--skip-memory] [--out benchmarks]     (make bench)
+    python benchmarks/run.py [--quick] [--skip-memory] [--skip-latency] [--out DIR]  (make bench)
 
-Runs, in one process (memory cases in processes of their own):
+Runs, in one process (memory cases and latency's first calls in processes of their own):
 - `analytic_ik.measure`: ik, ik_all, fk, the vectorised NumPy IK and the limit kernel, paper arm,
   float32 and float64, batches 1 to 10^6;
 - `tracking.measure`: the decoupled and full-Jacobian trackers and the limit kernel, float32
   and float64, 1 to 10^4 paths of 3,001 steps;
 - the swivel choice on the iiwa 14 (`optimize_swivel`, `feasible_swivel`, `solve`);
 - `memory.measure`: peak resident memory, one call against streamed `solve_in_chunks`;
+- `latency.measure`: one pose a call: first calls in fresh processes (new machine, second
+  process on the program cache), steady calls, and the kernels of the compiled programs;
 and writes, in `--out`: `results.json` (the machine, versions, date and commit, and every row),
 `results.md` (the same as markdown tables, with the peers' table of `peers.json` when
 `benchmarks/peers.py` has written one) and `throughput.png` (throughput against batch size,
 with the references). `--quick` is a smoke run with small sizes (minutes), not for quoting;
-`--only-memory` reruns the memory cases into an existing `results.json`.
+`--only-memory` reruns the memory cases into an existing `results.json`, `--only-latency` the
+latency cases.
 """
 
 from __future__ import annotations
@@ -35,6 +38,7 @@ import cobot_ik as ck  # noqa: E402
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import analytic_ik  # noqa: E402
+import latency  # noqa: E402
 import memory  # noqa: E402
 import tracking  # noqa: E402
 from common import machine_info, random_q  # noqa: E402
@@ -124,6 +128,12 @@ def _swivel(quick: bool) -> list[dict]:
     return rows
 
 
+def _latency(quick: bool) -> dict:
+    report = latency.measure(quick)
+    print(latency.markdown(report), flush=True)
+    return report
+
+
 def swivel_table(rows: list[dict]) -> str:
     lines = [
         "| operation (iiwa 14, float64) | batch | poses/s | ik calls' worth per pose (same run)"
@@ -209,6 +219,9 @@ def markdown(results: dict) -> str:
     ]
     if results.get("memory"):
         parts += ["", "## Peak resident memory", "", memory.table(results["memory"])]
+    if results.get("latency"):
+        parts += ["", "## Latency (one question at a time)", ""]
+        parts += [latency.markdown(results["latency"])]
     if results.get("peers") and "table" in results["peers"]:
         peers = results["peers"]
         parts += ["", "## Peers (`peers.py`, its own run)", ""]
@@ -261,9 +274,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="small sizes: a smoke run")
     parser.add_argument("--skip-memory", action="store_true")
+    parser.add_argument("--skip-latency", action="store_true")
     parser.add_argument("--out", default=HERE, help="folder for results.json/.md and the plot")
     parser.add_argument(
         "--only-memory", action="store_true", help="rerun the memory cases into results.json"
+    )
+    parser.add_argument(
+        "--only-latency", action="store_true", help="rerun the latency cases into results.json"
     )
     parser.add_argument(
         "--only-swivel",
@@ -277,6 +294,12 @@ def main() -> None:
             results = json.load(f)
         results["memory"] = memory.measure(q)
         print(memory.table(results["memory"]), flush=True)
+        write(results, args.out)
+        return
+    if args.only_latency:
+        with open(os.path.join(args.out, "results.json")) as f:
+            results = json.load(f)
+        results["latency"] = _latency(q)
         write(results, args.out)
         return
     if args.only_swivel:
@@ -300,6 +323,8 @@ def main() -> None:
         print("## memory", flush=True)
         results["memory"] = memory.measure(q)
         print(memory.table(results["memory"]), flush=True)
+    if not args.skip_latency:
+        results["latency"] = _latency(q)
     results["headline"] = headline(results)
     write(results, args.out)
 

@@ -296,8 +296,9 @@ def test_joint_limits_are_checked_in_the_robots_convention():
     T = ck.fk(robot, q)
     sol = ck.ik(robot, T, ck.swivel_of(robot, q), ck.branch_of(robot, q))
     assert sol.ok and angle_error(sol.q, q).max() < 1e-12
-    tight = robot.replace(q_max=np.asarray(robot.q_max).copy())
-    tight.q_max[6] = np.radians(170.0)
+    q_max = np.asarray(robot.q_max).copy()
+    q_max[6] = np.radians(170.0)
+    tight = robot.replace(q_max=q_max)
     sol = ck.ik(tight, T, ck.swivel_of(robot, q), ck.branch_of(robot, q))
     assert not sol.ok and sol.status & Status.OUTSIDE_LIMITS
     np.testing.assert_allclose(

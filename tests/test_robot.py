@@ -107,6 +107,22 @@ def test_bad_robot_raises_naming_the_field(changes, field):
     assert "\n" not in str(err.value)
 
 
+def test_a_robots_numbers_are_its_own_and_read_only():
+    """`fk` and the solvers keep a device copy of a robot's numbers: the robot copies them on
+    construction, and they cannot be changed in place (only by `replace`)."""
+    q_max = np.full(7, 2.0)
+    robot = ck.PAPER_ARM.replace(q_max=q_max)
+    q = np.full(7, 0.3)
+    before = np.asarray(ck.fk(robot, q))
+    q_max[0] = 1.0  # (the caller's array: not the robot's)
+    assert robot.q_max[0] == 2.0
+    with pytest.raises(ValueError, match="read-only"):
+        robot.q_max[0] = 1.0
+    longer = robot.replace(d3=0.5)
+    assert not np.allclose(np.asarray(ck.fk(longer, q)), before)
+    np.testing.assert_array_equal(np.asarray(ck.fk(robot, q)), before)
+
+
 def test_robot_is_a_pytree_and_batches():
     leaves, treedef = jax.tree.flatten(ck.IIWA14)
     assert len(leaves) == 11

@@ -45,7 +45,6 @@ CPU devices, outside any trace (under `jit` the computation is one program, as b
 from __future__ import annotations
 
 import concurrent.futures
-import functools
 import math
 import os
 import threading
@@ -54,6 +53,8 @@ from collections.abc import Callable, Hashable, Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from ._programs import program
 
 CHUNK = 32_768
 
@@ -137,14 +138,14 @@ def aligned_call(fn: Callable, args: tuple, core_ndims: tuple[int, ...], bucket:
     return _unflatten_all(fn(*_flatten_all(tuple(args), tuple(core_ndims), batch, m)), batch)
 
 
-@functools.partial(jax.jit, static_argnums=(1, 2, 3))
+@program(static_argnums=(1, 2, 3))
 def _flatten_all(args: tuple, core_ndims: tuple, batch: tuple, m: int) -> list:
     """`flatten_pad` of every argument, in one dispatch (a call outside `jit` would otherwise
     pay some 20 small ones, about 1 ms: more than a one-pose `solve`)."""
     return [flatten_pad(a, batch, k, m) for a, k in zip(args, core_ndims, strict=True)]
 
 
-@functools.partial(jax.jit, static_argnums=1)
+@program(static_argnums=1)
 def _unflatten_all(out, batch: tuple):
     """`unflatten` of every leaf of `out`, in one dispatch."""
     return jax.tree.map(lambda o: unflatten(o, batch), out)

@@ -35,9 +35,33 @@ def is_numeric(value) -> bool:
     return False
 
 
-def float_array(x, name: str, dtype=None) -> jax.Array:
-    """`x` as a floating jax array (`dtype` if given, else its own, float32 for a half
-    precision, or the default float)."""
+def _on_host(x, typed: bool) -> np.ndarray | None:
+    """`x` as a NumPy array where it is host data of numbers (a NumPy array or scalar, a list;
+    a Python number where `typed`, i.e. where a dtype will be imposed: a Python float alone is
+    weakly typed in JAX), else None. The checks of small inputs then cost microseconds, and
+    the compiled program takes the NumPy array as it is."""
+    if isinstance(x, np.ndarray | np.generic | list | tuple) or (
+        typed and isinstance(x, float | int) and not isinstance(x, bool)
+    ):
+        try:
+            a = np.asarray(x)
+        except (TypeError, ValueError):
+            return None
+        return a if a.dtype.kind in "biuf" else None
+    return None
+
+
+def float_array(x, name: str, dtype=None) -> jax.Array | np.ndarray:
+    """`x` as a floating array (`dtype` if given, else its own, float32 for a half precision,
+    or the default float), in JAX's canonical dtype; host data (NumPy, lists) stays a NumPy
+    array."""
+    host = _on_host(x, dtype is not None)
+    if host is not None:
+        if dtype is None:
+            dtype = host.dtype if host.dtype.kind == "f" else np.float64
+            if np.finfo(dtype).bits < 32:  # (float16: solved in float32)
+                dtype = np.float32
+        return host.astype(jax.dtypes.canonicalize_dtype(dtype), copy=False)
     try:
         x = jnp.asarray(x)
     except TypeError as err:
@@ -62,7 +86,7 @@ def finite(x: jax.Array, name: str, bound: float | None = None) -> None:
         raise ValueError(f"{name} must be finite and within ±{bound:g} rad, got {worst}.")
 
 
-def joints(q, name: str = "q", n: int = 7, dtype=None) -> jax.Array:
+def joints(q, name: str = "q", n: int = 7, dtype=None) -> jax.Array | np.ndarray:
     """Check a `(..., n)` joint array (rad) and return it as a float array."""
     q = float_array(q, name, dtype)
     if q.ndim < 1 or q.shape[-1] != n:
@@ -71,7 +95,7 @@ def joints(q, name: str = "q", n: int = 7, dtype=None) -> jax.Array:
     return q
 
 
-def pose(T, name: str = "T") -> jax.Array:
+def pose(T, name: str = "T") -> jax.Array | np.ndarray:
     """Check the shape of a `(..., 4, 4)` transform and return it as a float array.
 
     Its values are checked by `pose_values`: the solvers flag bad values in-graph (cheaply)
@@ -117,16 +141,26 @@ def explain_flagged(status, T, finite_too: tuple = (), bound: float | None = Non
     solvers check the values in the graph), raise the `ValueError` that says what is wrong:
     an array of `finite_too` (`(array, name)` pairs) not finite (or beyond ±`bound`), else `T`
     (poses) not finite rigid transforms. Nothing under a trace."""
-    if is_concrete(status, T, *(x for x, _ in finite_too)):
-        if np.any(np.asarray(status) & int(Status.INVALID_INPUT)):
-            for x, name in finite_too:
-                finite(x, name, bound)
-            pose_values(T, "T")
-            raise ValueError("T must hold finite rigid transforms.")  # pragma: no cover
+    if isinstance(status, jax.core.Tracer):
+        return
+    if not np.any(np.asarray(status) & int(Status.INVALID_INPUT)):
+        return  # (the usual case: one read of the flags)
+    if is_concrete(T, *(x for x, _ in finite_too)):
+        for x, name in finite_too:
+            finite(x, name, bound)
+        pose_values(T, "T")
+        raise ValueError("T must hold finite rigid transforms.")  # pragma: no cover
 
 
-def branch(b) -> jax.Array:
+def branch(b) -> jax.Array | np.ndarray:
     """Check a branch index (integer in 0..7, any shape) and return it as an int32 array."""
+    if type(b) is int and 0 <= b <= 7:  # (the common case, in a microsecond)
+        return np.int32(b)
+    host = _on_host(b, typed=True)
+    if host is not None and host.dtype.kind in "iu":
+        if np.any((host < 0) | (host > 7)):
+            raise ValueError(f"branch must be an integer in 0..7, got {host.ravel()[:8]}.")
+        return host.astype(np.int32)
     try:
         arr = jnp.asarray(b)
     except TypeError:

@@ -39,6 +39,7 @@ from jax.custom_derivatives import SymbolicZero
 from . import _checks
 from ._math import sincos, tolerances
 from ._objective_args import objective_of
+from ._programs import program
 from .analytic import ik_one_branch
 from .closed_form import branch_joints_at, branch_rates, coefficients, dh_angles_at, dh_rates_at
 
@@ -187,13 +188,13 @@ def middle_tangent(x: Live, theta, branch, lo, hi, bounded, ok):
 # --- the derivative, attached to the answer ------------------------------------------------------
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1, 2))
+@program(static_argnums=(0, 1, 2))
 def _optimum_tangent(key, tree, mask, leaves, tangents, theta, branch, lo, hi, ok):
     x = Live(leaves, tree, mask, tangents)
     return optimum_tangent(objective_of(key), x, theta, branch, lo, hi, ok)
 
 
-@functools.partial(jax.jit, static_argnums=(0, 1))
+@program(static_argnums=(0, 1))
 def _middle_tangent(tree, mask, leaves, tangents, theta, branch, lo, hi, bounded, ok):
     x = Live(leaves, tree, mask, tangents)
     return middle_tangent(x, theta, branch, lo, hi, bounded, ok)

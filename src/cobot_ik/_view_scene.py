@@ -23,6 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import kinematics
+from ._programs import program
 from .analytic import ik, ik_all
 from .feasible import feasible_swivel
 from .robot import Robot
@@ -93,7 +94,7 @@ class Scene(NamedTuple):
     ghosts_ok: jax.Array
 
 
-@jax.jit
+@program
 def scene(robot: Robot, q, T, swivel, branch) -> Scene:
     """The `Scene` of `q (7,)` rad, `T (4, 4)`, `swivel` rad and `branch` (0..7), in one
     compiled call (a redraw's numbers in about 1 ms)."""

@@ -26,10 +26,12 @@ import functools
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from . import _checks, _math
 from . import _vec as v
 from ._batch import aligned_call, map_in_chunks
+from ._programs import program
 from ._srs import (
     BRANCH_SHIFT,
     BRANCH_SIGN,
@@ -139,7 +141,7 @@ def _ik_eight_branches(robot: Robot, T, swivel) -> IKSolution:
     return _to_robot(robot, theta0[..., None, :], flags[..., None], sign, shift)
 
 
-@jax.jit
+@program
 def _ik(robot: Robot, T: jax.Array, swivel: jax.Array, branch: jax.Array) -> IKSolution:
     fn = functools.partial(ik_one_branch, robot)
     if batch_shape(robot):  # a batch of robots (not through vmap): as it is
@@ -147,7 +149,7 @@ def _ik(robot: Robot, T: jax.Array, swivel: jax.Array, branch: jax.Array) -> IKS
     return map_in_chunks(fn, (T, swivel, branch), (2, 0, 0))
 
 
-@jax.jit
+@program
 def _ik_all(robot: Robot, T: jax.Array, swivel: jax.Array) -> IKSolution:
     # Not chunked: bound by writing the (..., 8, 7) output, chunks gained nothing here.
     fn = functools.partial(_ik_eight_branches, robot)
@@ -161,7 +163,7 @@ def _pose_and_swivel(T, swivel):
     T = _checks.pose(T, "T")
     swivel = _checks.float_array(swivel, "swivel", T.dtype)
     try:
-        jnp.broadcast_shapes(T.shape[:-2], swivel.shape)
+        np.broadcast_shapes(T.shape[:-2], swivel.shape)
     except ValueError as err:
         raise ValueError(
             f"swivel of shape {swivel.shape} does not broadcast with the poses' batch shape"
@@ -217,7 +219,7 @@ def ik_all(robot: Robot, T, swivel) -> IKSolution:
     return _raise_if_invalid(_ik_all(robot, T, swivel), T, swivel)
 
 
-@jax.jit
+@program
 def _swivel_of(robot: Robot, q: jax.Array) -> jax.Array:
     robot = robot.astype(q.dtype)
     tiny_len = _math.tolerances(q.dtype).tiny * (robot.d3 + robot.d5)
@@ -242,7 +244,7 @@ def swivel_of(robot: Robot, q) -> jax.Array:
     return _swivel_of(robot, _checks.joints(q))
 
 
-@jax.jit
+@program
 def _branch_of(robot: Robot, q: jax.Array) -> jax.Array:
     t = wrap(dh_angles(robot.astype(q.dtype), q))
     neg = (t < 0).astype(jnp.int32)

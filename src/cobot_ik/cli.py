@@ -4,6 +4,7 @@
                    [--robot R [--tip NAME] [--tolerance TOL]] -o OUT
     cobot-ik track PATH [--swivel θ0] [--branch B] [--dt DT] [--robot R [--tip NAME]] -o OUT
     cobot-ik demo [--robot NAME] [--n N] [--seed S] [--paths P] [--out DIR]
+    cobot-ik cache [--clear]
 
 `solve` solves the inverse kinematics of a file of poses: the analytic IK at one swivel angle
 and branch (`--swivel`), or the best configuration inside the joint limits over all swivel
@@ -32,6 +33,7 @@ from ._commands import (
     NULL_SPACE,
     SOLVE_CHUNK,
     TRACK_CHUNK,
+    run_cache,
     run_solve,
     run_track,
     run_view,
@@ -326,6 +328,16 @@ def build_parser() -> argparse.ArgumentParser:
         " other machines connect)",
     )
     p.set_defaults(run=run_view, parser=p)
+
+    p = commands.add_parser(
+        "cache",
+        help="where the compiled programs are kept, and how large; --clear empties it",
+        description="The folder where cobot-ik keeps its compiled programs between processes\n"
+        "(COBOT_IK_CACHE names another, COBOT_IK_CACHE=0 keeps none), its size and bound.",
+        formatter_class=raw,
+    )
+    p.add_argument("--clear", action="store_true", help="delete every kept program")
+    p.set_defaults(run=run_cache, parser=p)
     return parser
 
 

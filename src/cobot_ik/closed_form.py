@@ -39,6 +39,7 @@ import jax.numpy as jnp
 
 from . import _checks, _math
 from . import _vec as v
+from ._programs import program
 from ._srs import (
     BRANCH_VARIANT,
     PI,
@@ -357,17 +358,17 @@ def _all_branches(form: SwivelForm, swivel: jax.Array) -> jax.Array:
     return jnp.moveaxis(out, tuple(range(extra)), tuple(range(batch, batch + extra)))
 
 
-@jax.jit
+@program
 def _joints(form: SwivelForm, swivel: jax.Array) -> jax.Array:
     return _all_branches(form, swivel)
 
 
-@jax.jit
+@program
 def _rates(form: SwivelForm, swivel: jax.Array):
     return jax.jvp(lambda t: _all_branches(form, t), (swivel,), (jnp.ones_like(swivel),))
 
 
-@jax.jit
+@program
 def _form(robot: Robot, T: jax.Array) -> SwivelForm:
     robot = robot.astype(T.dtype)
     k = coefficients(robot, T)

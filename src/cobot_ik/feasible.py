@@ -27,6 +27,7 @@ from . import _checks, _math
 from . import _vec as v
 from ._batch import aligned_call
 from ._limit_roots import limit_roots
+from ._programs import program
 from ._srs import BRANCH_VARIANT, PI
 from .closed_form import (
     ROOTS,
@@ -336,7 +337,7 @@ def intervals(a: Arcs, r: Runs) -> SwivelIntervals:
     )
 
 
-@jax.jit
+@program
 def _feasible(robot: Robot, T: jax.Array, branch: jax.Array) -> SwivelIntervals:
     robot = robot.astype(T.dtype)
     k = coefficients(robot, T)

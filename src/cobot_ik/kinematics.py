@@ -14,6 +14,7 @@ import jax.numpy as jnp
 from . import _checks
 from . import _srs as srs
 from . import _vec as v
+from ._programs import program
 from .robot import Robot
 
 __all__ = [
@@ -35,7 +36,7 @@ def dh_angles(robot: Robot, q: jax.Array) -> jax.Array:
     return srs.dh_angles(robot, q)
 
 
-@jax.jit
+@program
 def _fk(robot: Robot, q: jax.Array) -> jax.Array:
     # Not split by _batch.map_in_chunks: one fusion already, and chunking it was 3x slower.
     robot = robot.astype(q.dtype)
@@ -57,7 +58,7 @@ def fk(robot: Robot, q) -> jax.Array:
     return _fk(robot, _checks.joints(q))
 
 
-@jax.jit
+@program
 def _link_frames(robot: Robot, q: jax.Array) -> jax.Array:
     robot = robot.astype(q.dtype)
     chain = srs.paper_chain(robot, srs.dh_angles(robot, q), 7)
@@ -80,7 +81,7 @@ def link_frames(robot: Robot, q) -> jax.Array:
     return _link_frames(robot, _checks.joints(q))
 
 
-@jax.jit
+@program
 def _jacobian(robot: Robot, q: jax.Array) -> jax.Array:
     robot = robot.astype(q.dtype)
     chain = srs.paper_chain(robot, srs.dh_angles(robot, q), 7)
@@ -113,7 +114,7 @@ def jacobian(robot: Robot, q) -> jax.Array:
     return _jacobian(robot, _checks.joints(q))
 
 
-@jax.jit
+@program
 def _wrist_center(robot: Robot, qp: jax.Array) -> jax.Array:
     robot = robot.astype(qp.dtype)
     r5 = srs.wrist_center(robot, *srs.paper_chain(robot, srs.dh_angles(robot, qp), 4)[-1])
@@ -133,7 +134,7 @@ def wrist_center(robot: Robot, qp) -> jax.Array:
     return _wrist_center(robot, _checks.joints(qp, "qp", 4))
 
 
-@jax.jit
+@program
 def _wrist_jacobian(robot: Robot, qp: jax.Array) -> jax.Array:
     single = jax.jacfwd(lambda x: _wrist_center(robot, x))
     return jnp.vectorize(single, signature="(n)->(m,n)")(qp)
@@ -152,7 +153,7 @@ def wrist_jacobian(robot: Robot, qp) -> jax.Array:
     return _wrist_jacobian(robot, _checks.joints(qp, "qp", 4))
 
 
-@jax.jit
+@program
 def _manipulability(robot: Robot, qp: jax.Array) -> jax.Array:
     j5 = _wrist_jacobian(robot, qp)
     gram = j5 @ jnp.swapaxes(j5, -1, -2)

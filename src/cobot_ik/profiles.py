@@ -31,6 +31,7 @@ import optax
 
 from . import _spline as spline
 from ._objective_args import join_objective, split_objective
+from ._programs import program
 from .analytic import ik_one_branch
 from .objectives import LimitBarrier, limit_cost
 from .robot import Robot
@@ -174,7 +175,7 @@ def _profile(robot, path, branch, dynamic, key, knots, samples, steps, weights, 
     return SwivelProfile(times, theta, q, q_dot, ok, values, cost(values))
 
 
-_profile_jit = jax.jit(_profile, static_argnums=(2, 4, 5, 6, 7, 9))
+_profile_jit = program(_profile, static_argnums=(2, 4, 5, 6, 7, 9))
 
 
 def _speed_limits(value, name: str):

@@ -15,12 +15,14 @@ A real robot's joint angles `q` map onto the paper's DH angles by `theta_dh = si
 from __future__ import annotations
 
 import dataclasses
+import weakref
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from . import _checks
+from ._programs import place_with
 
 __all__ = ["IIWA7", "IIWA14", "PAPER_ARM", "Robot"]
 
@@ -63,7 +65,10 @@ class Robot:
             and respected by `optimize_profile`.
         name: a label, static (not a leaf).
 
-    Leaves may carry leading batch axes (a batch of robots, e.g. for `jax.vmap`). Concrete
+    The constructor copies NumPy and Python numbers into read-only float64 arrays (a robot's
+    numbers are changed with `replace`, not in place: `fk` and the solvers keep a copy of them
+    on the device). Leaves may carry leading batch axes (a batch of robots, e.g. for
+    `jax.vmap`). Concrete
     values are checked on construction (and by `replace`) and raise `ValueError` naming the
     bad field; traced values are not checked, nor a robot that JAX rebuilds from leaves
     (tangents and cotangents: `jax.grad` with respect to a robot gives a `Robot` of
@@ -90,7 +95,9 @@ class Robot:
             return
         for field, value in values.items():
             if not isinstance(value, jax.Array):
-                value = np.asarray(value, dtype=np.float64)
+                # (a copy, read-only: `placed` keeps a device copy of it)
+                value = np.array(value, dtype=np.float64)
+                value.setflags(write=False)
                 object.__setattr__(self, field, value)
             _check_field(field, np.asarray(value))
         q_min, q_max = np.asarray(self.q_min), np.asarray(self.q_max)
@@ -157,6 +164,29 @@ def _rebuilt(name: str, leaves) -> Robot:
 
 
 jax.tree_util.register_pytree_with_keys(Robot, _leaves_with_keys, _rebuilt, _leaves)
+
+
+_PLACED: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def placed(robot: Robot) -> Robot:
+    """`robot` with its leaves as arrays on the default device, in the precision in force,
+    made once per robot: a compiled call otherwise copies the eleven NumPy leaves to the device
+    at every call (about 40 µs of a one-pose `fk`). Only for a robot of the constructor's
+    read-only NumPy leaves (a robot of JAX arrays is passed as it is)."""
+    x64 = jax.config.read("jax_enable_x64")
+    hit = _PLACED.get(robot)
+    if hit is not None and hit[0] == x64:
+        return hit[1]
+    leaves = [getattr(robot, f) for f in ARRAY_FIELDS]
+    if not all(isinstance(x, np.ndarray) and not x.flags.writeable for x in leaves):
+        return robot
+    on_device = _rebuilt(robot.name, [jax.device_put(x) for x in leaves])
+    _PLACED[robot] = (x64, on_device)
+    return on_device
+
+
+place_with(Robot, placed)
 
 
 def batch_shape(robot: Robot) -> tuple[int, ...]:

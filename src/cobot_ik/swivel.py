@@ -25,7 +25,6 @@ traces the search.
 
 from __future__ import annotations
 
-import functools
 from typing import NamedTuple
 
 import jax
@@ -36,6 +35,7 @@ from . import _checks, _implicit, _search
 from ._batch import aligned_call, map_in_chunks
 from ._math import tolerances
 from ._objective_args import join_objective, per_pose_numbers, split_objective
+from ._programs import program
 from ._srs import PI, wrap
 from .analytic import ik_one_branch
 from .closed_form import coefficients
@@ -228,7 +228,7 @@ class _Widest(NamedTuple):
     bounded: jax.Array  # a feasible interval that is not the whole circle
 
 
-@functools.partial(jax.jit, static_argnums=(3, 4, 5, 6))
+@program(static_argnums=(3, 4, 5, 6))
 def _solve_jit(robot, T, dynamic, key, grid, restarts, steps) -> tuple[Solution, _Interval]:
     robot, T, dynamic = _unfolded(robot.astype(T.dtype), T, dynamic)
 
@@ -242,7 +242,7 @@ def _solve_jit(robot, T, dynamic, key, grid, restarts, steps) -> tuple[Solution,
     return out, _Interval(found.swivel, found.branch, found.lo, found.hi)
 
 
-@jax.jit
+@program
 def _any_jit(robot, T) -> tuple[Solution, _Widest]:
     """The middle of the widest feasible interval over the eight branches."""
     robot, T = _unfolded(robot.astype(T.dtype), T)
@@ -324,7 +324,7 @@ def solve(
     return _checked(_bucketed(best, T, objective), T)
 
 
-@functools.partial(jax.jit, static_argnums=(4, 5, 6, 7))
+@program(static_argnums=(4, 5, 6, 7))
 def _optimize_jit(robot, T, dynamic, branch, key, grid, restarts, steps):
     robot, T, dynamic, branch = _unfolded(robot.astype(T.dtype), T, dynamic, branch)
 
@@ -384,7 +384,7 @@ def optimize_swivel(
 # --- the brute force ----------------------------------------------------------------------------
 
 
-@functools.partial(jax.jit, static_argnums=(3, 5))
+@program(static_argnums=(3, 5))
 def _grid(robot, T, branch, n, dynamic, key):
     objective = join_objective(dynamic, key)
     per_pose = per_pose_numbers(objective, T.shape[:-2])

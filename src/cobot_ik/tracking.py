@@ -41,6 +41,7 @@ from ._batch import (
     unflatten,
 )
 from ._dls import METHODS, Gains, JointLimitAvoidance, ManipulabilityIncrease
+from ._programs import program
 from ._scan import scan_steps
 from .analytic import ik
 from .integrators import INTEGRATORS
@@ -255,7 +256,7 @@ def _started(constant: _Constant, inputs: tuple) -> tuple:
     return (path, q0, None, None, *gains)
 
 
-@functools.partial(jax.jit, static_argnums=0)
+@program(static_argnums=0)
 def _start(constant: _Constant, path, swivel, branch) -> tuple[jax.Array, jax.Array]:
     """`_first_ik`'s q and status, the robot compiled in."""
     sol = _first_ik(constant.robot, path, swivel, branch)
@@ -334,7 +335,7 @@ def _track_parts(constant, inputs, options, batch: tuple, k: int) -> TrackResult
     return _join(map_parts(_track_call, args, key), batch)
 
 
-@functools.partial(jax.jit, static_argnums=1)
+@program(static_argnums=1)
 def _join(results: list, batch: tuple) -> TrackResult:
     """The parts' results as one: concatenated, the padding dropped, the batch shape restored."""
     fields = list(zip(*results, strict=True))[1:]
@@ -363,11 +364,15 @@ class _Constant:
     def __hash__(self) -> int:
         return hash(self._key)
 
+    def program_key(self) -> tuple:
+        """What the program of this robot depends on (for `_programs`): its numbers."""
+        return self._key
+
     def __eq__(self, other) -> bool:
         return isinstance(other, _Constant) and self._key == other._key
 
 
-@functools.partial(jax.jit, static_argnums=(1, 3))
+@program(static_argnums=(1, 3))
 def _track_call(robot, constant, inputs, options: TrackOptions):
     """The whole of `track` after its checks, one program: the plain call then compiles the
     same code as a call under an outer `jit` (`sharded`, `solve_in_chunks`). The barrier keeps

@@ -1,0 +1,335 @@
+"""The programs kept between processes (`cobot_ik._programs`): a second process loads what the
+first compiled, with the same bits; stale, corrupt, foreign or unwritable entries are never
+used and never an error; two processes fill one folder at once; `COBOT_IK_CACHE=0` keeps
+nothing; a user's own function is never written."""
+
+import itertools
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from jax._src import compilation_cache
+
+import cobot_ik as ck
+from cobot_ik import _programs, analytic, kinematics, swivel
+
+Q = np.array([0.3, -0.4, 0.5, -1.1, 0.2, 0.9, -0.3])
+
+
+class Counted:
+    """A `jax.jit` function that counts its `lower` calls (the compilations a `Program` asks
+    for) and its plain calls."""
+
+    def __init__(self, jitted):
+        self.jitted, self.lowered, self.called = jitted, 0, 0
+
+    def lower(self, *args, **kwargs):
+        self.lowered += 1
+        return self.jitted.lower(*args, **kwargs)
+
+    def __call__(self, *args, **kwargs):
+        self.called += 1
+        return self.jitted(*args, **kwargs)
+
+
+def fresh(fn) -> tuple[_programs.Program, Counted]:
+    """A new `Program` of the library function `fn` (nothing in memory), counted."""
+    program = _programs.Program(fn.__wrapped__, fn.static_argnums)
+    program.jitted = Counted(program.jitted)
+    return program, program.jitted
+
+
+_LENGTHS = itertools.count(1001)
+
+
+@pytest.fixture(autouse=True)
+def without_jax_cache():
+    """JAX's own persistent cache off (the suite's `conftest` turns it on): an executable that
+    JAX loaded from there serialises without its kernels, so `_programs` does not keep it."""
+    before = jax.config.jax_compilation_cache_dir
+    jax.config.update("jax_compilation_cache_dir", None)
+    compilation_cache.reset_cache()
+    yield
+    jax.config.update("jax_compilation_cache_dir", before)
+    compilation_cache.reset_cache()
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    folder = tmp_path / "cache"
+    monkeypatch.setenv(_programs.ENV, str(folder))
+    monkeypatch.setattr(_programs, "_warned", set())
+    return folder
+
+
+@pytest.fixture
+def q():
+    """Joint angles of a batch length no other test compiles (so this process has no program
+    for it yet, from JAX's cache or another test)."""
+    return np.broadcast_to(Q, (next(_LENGTHS), 7)).copy()
+
+
+def entries(folder) -> list:
+    _programs.wait()
+    return sorted(folder.glob("*/*/*.bin"))
+
+
+def test_kept_and_loaded_bit_for_bit(cache, q):
+    first, counted = fresh(kinematics._fk)
+    T = np.asarray(first(ck.IIWA14, q))
+    expected = np.asarray(kinematics._fk.jitted(ck.IIWA14, q))
+    np.testing.assert_array_equal(T, expected)
+    assert counted.lowered == 1
+    (path,) = entries(cache)
+    assert path.parent.parent.parent == cache and path.name.startswith("fk-")
+
+    second, counted = fresh(kinematics._fk)  # (as in a new process: nothing in memory)
+    for _ in range(2):
+        np.testing.assert_array_equal(np.asarray(second(ck.IIWA14, q)), expected)
+    assert counted.lowered == 0 and counted.called == 0
+    assert entries(cache) == [path]
+
+
+def test_another_robot_shares_the_program_with_its_own_numbers(cache, q):
+    program, counted = fresh(kinematics._fk)
+    other = ck.IIWA7.replace(name="iiwa14")  # (the same tree: the numbers are arguments)
+    for robot in (ck.IIWA14, other):
+        T = program(robot, q)
+        np.testing.assert_array_equal(np.asarray(T), np.asarray(kinematics._fk.jitted(robot, q)))
+    assert counted.lowered == 1
+    assert not np.allclose(np.asarray(program(ck.IIWA14, q)), np.asarray(program(other, q)))
+
+
+@pytest.mark.parametrize(
+    "change",
+    ["version", "cpu", "setting", "shape", "dtype", "robot name", "flags"],
+)
+def test_stale_entries_are_never_used(cache, monkeypatch, change, q):
+    """Whatever shapes the program differs: the entry written before is not loaded."""
+    program, counted = fresh(analytic._ik)
+    T = np.asarray(kinematics._fk.jitted(ck.IIWA14, q))
+    args = [ck.IIWA14, T, np.float64(0.2), np.int32(0)]
+    program(*args)
+    assert counted.lowered == 1 and len(entries(cache)) == 1
+    if change == "version":
+        monkeypatch.setattr(_programs, "_source_hash", lambda: "another source")
+    elif change == "cpu":
+        monkeypatch.setattr(_programs, "_cpu", lambda: "another CPU")
+    elif change == "flags":
+        monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_enable_fast_math=false")
+    elif change == "setting":  # (a static argument: swivel_grid's n)
+        program, counted = fresh(swivel._grid)
+        dynamic, key = swivel.split_objective(ck.limit_cost, T.dtype)
+        for n in (4, 5):
+            program(ck.IIWA14, T, np.int32(0), n, dynamic, key)
+        assert counted.lowered == 2 and len(entries(cache)) == 3
+        return
+    elif change == "shape":
+        args[1] = T[None]
+    elif change == "dtype":
+        args[1:3] = [T.astype(np.float32), np.float32(0.2)]
+    elif change == "robot name":
+        args[0] = ck.IIWA14.replace(name="another")
+    again, counted = fresh(analytic._ik)
+    sol = again(*args)
+    assert counted.lowered == 1
+    expected = analytic._ik.jitted(*args)
+    np.testing.assert_array_equal(np.asarray(sol.q), np.asarray(expected.q))
+    assert len(entries(cache)) == 2
+
+
+def test_an_entry_under_another_key_is_not_used(cache, q):
+    program, _ = fresh(kinematics._fk)
+    program(ck.IIWA14, q)
+    (path,) = entries(cache)
+    other, counted = fresh(kinematics._fk)
+    other(ck.IIWA14, q.astype(np.float32))
+    (path32,) = set(entries(cache)) - {path}
+    path.write_bytes(path32.read_bytes())  # (a valid entry, of another key, at fk's place)
+    again, counted = fresh(kinematics._fk)
+    T = again(ck.IIWA14, q)
+    assert counted.lowered == 1 and T.dtype == np.float64
+
+
+@pytest.mark.parametrize("damage", ["garbage", "truncated", "flipped", "empty"])
+def test_a_corrupt_entry_warns_once_and_compiles(cache, damage, q):
+    program, _ = fresh(kinematics._fk)
+    expected = np.asarray(program(ck.IIWA14, q))
+    (path,) = entries(cache)
+    data = path.read_bytes()
+    damaged = {
+        "garbage": b"not a program at all",
+        "truncated": data[: len(data) // 2],
+        "flipped": data[:-100] + bytes([data[-100] ^ 0xFF]) + data[-99:],
+        "empty": b"",
+    }[damage]
+    path.write_bytes(damaged)
+    again, counted = fresh(kinematics._fk)
+    with pytest.warns(RuntimeWarning, match="unreadable"):
+        T = again(ck.IIWA14, q)
+    np.testing.assert_array_equal(np.asarray(T), expected)
+    assert counted.lowered == 1
+    third, _ = fresh(kinematics._fk)  # (rewritten by the compilation: loads again)
+    np.testing.assert_array_equal(np.asarray(third(ck.IIWA14, q)), expected)
+
+
+def test_an_unwritable_folder_warns_once_and_compiles(tmp_path, monkeypatch, q):
+    blocker = tmp_path / "a file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv(_programs.ENV, str(blocker / "cache"))
+    monkeypatch.setattr(_programs, "_warned", set())
+    program, counted = fresh(kinematics._fk)
+    with pytest.warns(RuntimeWarning, match="cannot write"):
+        program(ck.IIWA14, q)
+        _programs.wait()
+    program(ck.IIWA14, q[None])  # (a second program: no second warning)
+    _programs.wait()
+    np.testing.assert_array_equal(
+        np.asarray(program(ck.IIWA14, q)), np.asarray(kinematics._fk.jitted(ck.IIWA14, q))
+    )
+    assert counted.lowered == 2
+
+
+def test_off_keeps_nothing(tmp_path, monkeypatch, q):
+    monkeypatch.setenv(_programs.ENV, "0")
+    assert _programs.root() is None and _programs.folder() is None
+    program, counted = fresh(kinematics._fk)
+    program(ck.IIWA14, q)
+    assert counted.lowered == 0 and counted.called == 1
+    monkeypatch.setenv(_programs.ENV, str(tmp_path))
+    assert _programs.root() == tmp_path
+
+
+def test_a_users_function_is_never_written(cache, q):
+    """A user's objective is part of the program's static key: compiled as by `jax.jit`."""
+    program, counted = fresh(swivel._grid)
+    T = np.asarray(kinematics._fk.jitted(ck.IIWA14, q))
+
+    def mine(robot, q):
+        return jnp.sum(q**2, axis=-1)
+
+    dynamic, key = swivel.split_objective(mine, T.dtype)
+    out = program(ck.IIWA14, T, np.int32(0), 4, dynamic, key)
+    assert counted.called == 1 and counted.lowered == 0 and entries(cache) == []
+    assert np.all(np.isfinite(np.asarray(out.value)))
+
+
+def test_under_a_trace_it_is_the_plain_jit(cache, q):
+    program, counted = fresh(kinematics._fk)
+    T = jax.jit(lambda q: program(ck.IIWA14, q))(q)
+    g = jax.grad(lambda q: program(ck.IIWA14, q)[0, 0, 3])(jnp.asarray(q))
+    assert counted.lowered == 0 and counted.called == 2 and entries(cache) == []
+    np.testing.assert_allclose(np.asarray(T), np.asarray(ck.fk(ck.IIWA14, q)), rtol=0, atol=1e-15)
+    assert np.all(np.isfinite(np.asarray(g)))
+
+
+def test_stable_descriptions():
+    assert _programs.stable(ck.limit_cost) == _programs.stable(ck.limit_cost)
+    assert "limit_cost" in _programs.stable(ck.limit_cost)
+    tree = jax.tree.structure(ck.objectives.Nearest(np.zeros(7)))
+    assert "Nearest" in _programs.stable(tree)
+    for foreign in (lambda q: q, np.sin, object(), print):
+        with pytest.raises(_programs.Unkeyable):
+            _programs.stable(foreign)
+
+
+CHILD = textwrap.dedent(
+    """
+    import json, sys, time
+    import jax
+    jax.config.update("jax_enable_x64", True)
+    compiles = []
+    jax.monitoring.register_event_duration_secs_listener(
+        lambda event, duration, **kw: compiles.append(kw.get("fun_name"))
+        if event == "/jax/core/compile/backend_compile_duration" else None)
+    import numpy as np
+    import cobot_ik as ck
+    q = np.array(json.loads(sys.argv[1]))
+    T = ck.fk(ck.IIWA14, q)
+    sol = ck.ik(ck.IIWA14, T, 0.2)
+    print(json.dumps({"T": np.asarray(T).tolist(), "q": np.asarray(sol.q).tolist(),
+                      "compiles": compiles}))
+    """
+)
+
+
+def run_child(folder, env_value=None):
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
+    env[_programs.ENV] = str(folder) if env_value is None else env_value
+    return subprocess.Popen(
+        [sys.executable, "-c", CHILD, json.dumps(Q.tolist())],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+def finish(proc) -> dict:
+    out, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err
+    assert "Warning" not in err, err
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def test_two_processes_fill_one_folder_and_a_third_compiles_nothing(tmp_path):
+    folder = tmp_path / "shared"
+    first = [run_child(folder / "race"), run_child(folder / "race")]  # (at once)
+    a, b = (finish(p) for p in first)
+    assert a["T"] == b["T"] and a["q"] == b["q"]
+    assert {"jit(_fk)", "jit(_ik)"} <= set(a["compiles"])
+    third = finish(run_child(folder / "race"))
+    assert third["T"] == a["T"] and third["q"] == a["q"]  # (bit for bit)
+    assert not {"jit(_fk)", "jit(_ik)"} & set(third["compiles"]), third["compiles"]
+    plain = finish(run_child(folder, env_value="0"))
+    assert plain["T"] == a["T"] and plain["q"] == a["q"]
+    assert not list((folder / "race").glob("*/*/.tmp-*"))
+
+
+def test_the_cache_command_says_where_and_clears(cache, q, capsys):
+    from cobot_ik.cli import main
+
+    program, _ = fresh(kinematics._fk)
+    program(ck.IIWA14, q)
+    assert entries(cache) and _programs.size() > 0
+    assert main(["cache"]) == 0
+    out = capsys.readouterr().out
+    assert str(cache) in out and "MB" in out
+    assert main(["cache", "--clear"]) == 0
+    assert entries(cache) == [] and _programs.size() == 0
+    again, counted = fresh(kinematics._fk)
+    np.testing.assert_array_equal(
+        np.asarray(again(ck.IIWA14, q)), np.asarray(program(ck.IIWA14, q))
+    )
+    assert counted.lowered == 1
+
+
+def test_the_least_recently_used_go_first(cache):
+    for n in (1, 2, 3):
+        program, _ = fresh(kinematics._fk)
+        program(ck.IIWA14, np.broadcast_to(Q, (next(_LENGTHS) + 10 * n, 7)).copy())
+        _programs.wait()
+    paths = entries(cache)
+    assert len(paths) == 3
+    for age, path in enumerate(paths):
+        os.utime(path, (1000 + age, 1000 + age))
+    keep = sum(p.stat().st_size for p in paths[1:])
+    _programs.evict(cache, keep)
+    assert entries(cache) == paths[1:]
+
+
+def test_clear_caches_drops_the_programs_of_the_process(cache, q):
+    """`jax.clear_caches()` (what the suite calls to bound XLA's code mappings) forgets them."""
+    program, counted = fresh(kinematics._fk)
+    program(ck.IIWA14, q)
+    assert program.cache_info() == 1 and len(entries(cache)) == 1
+    jax.clear_caches()
+    assert program.cache_info() == 0
+    program(ck.IIWA14, q)  # (loaded from the folder again)
+    assert counted.lowered == 1 and program.cache_info() == 1
