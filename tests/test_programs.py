@@ -1,7 +1,7 @@
-"""The programs kept between processes (`cobot_ik._programs`): a second process loads what the
-first compiled, with the same bits; stale, corrupt, foreign or unwritable entries are never
-used and never an error; two processes fill one folder at once; `COBOT_IK_CACHE=0` keeps
-nothing; a user's own function is never written."""
+"""The programs kept between processes (`cobot_ik._programs`, `cobot_ik._program_files`): a
+second process loads what the first compiled, with the same bits; stale, corrupt, foreign or
+unwritable entries are never used and never an error; two processes fill one folder at once;
+`COBOT_IK_CACHE=0` keeps nothing; a user's own function is never written."""
 
 import itertools
 import json
@@ -17,7 +17,7 @@ import pytest
 from jax._src import compilation_cache
 
 import cobot_ik as ck
-from cobot_ik import _programs, analytic, kinematics, swivel
+from cobot_ik import _program_files, _programs, analytic, kinematics, swivel
 
 Q = np.array([0.3, -0.4, 0.5, -1.1, 0.2, 0.9, -0.3])
 
@@ -63,8 +63,8 @@ def without_jax_cache():
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
     folder = tmp_path / "cache"
-    monkeypatch.setenv(_programs.ENV, str(folder))
-    monkeypatch.setattr(_programs, "_warned", set())
+    monkeypatch.setenv(_program_files.ENV, str(folder))
+    monkeypatch.setattr(_program_files, "_warned", set())
     return folder
 
 
@@ -76,7 +76,7 @@ def q():
 
 
 def entries(folder) -> list:
-    _programs.wait()
+    _program_files.wait()
     return sorted(folder.glob("*/*/*.bin"))
 
 
@@ -118,9 +118,9 @@ def test_stale_entries_are_never_used(cache, monkeypatch, change, q):
     program(*args)
     assert counted.lowered == 1 and len(entries(cache)) == 1
     if change == "version":
-        monkeypatch.setattr(_programs, "_source_hash", lambda: "another source")
+        monkeypatch.setattr(_program_files, "source_hash", lambda: "another source")
     elif change == "cpu":
-        monkeypatch.setattr(_programs, "_cpu", lambda: "another CPU")
+        monkeypatch.setattr(_program_files, "cpu", lambda: "another CPU")
     elif change == "flags":
         monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_enable_fast_math=false")
     elif change == "setting":  # (a static argument: swivel_grid's n)
@@ -182,14 +182,14 @@ def test_a_corrupt_entry_warns_once_and_compiles(cache, damage, q):
 def test_an_unwritable_folder_warns_once_and_compiles(tmp_path, monkeypatch, q):
     blocker = tmp_path / "a file"
     blocker.write_text("not a folder")
-    monkeypatch.setenv(_programs.ENV, str(blocker / "cache"))
-    monkeypatch.setattr(_programs, "_warned", set())
+    monkeypatch.setenv(_program_files.ENV, str(blocker / "cache"))
+    monkeypatch.setattr(_program_files, "_warned", set())
     program, counted = fresh(kinematics._fk)
     with pytest.warns(RuntimeWarning, match="cannot write"):
         program(ck.IIWA14, q)
-        _programs.wait()
+        _program_files.wait()
     program(ck.IIWA14, q[None])  # (a second program: no second warning)
-    _programs.wait()
+    _program_files.wait()
     np.testing.assert_array_equal(
         np.asarray(program(ck.IIWA14, q)), np.asarray(kinematics._fk.jitted(ck.IIWA14, q))
     )
@@ -197,13 +197,13 @@ def test_an_unwritable_folder_warns_once_and_compiles(tmp_path, monkeypatch, q):
 
 
 def test_off_keeps_nothing(tmp_path, monkeypatch, q):
-    monkeypatch.setenv(_programs.ENV, "0")
-    assert _programs.root() is None and _programs.folder() is None
+    monkeypatch.setenv(_program_files.ENV, "0")
+    assert _program_files.root() is None and _program_files.folder() is None
     program, counted = fresh(kinematics._fk)
     program(ck.IIWA14, q)
     assert counted.lowered == 0 and counted.called == 1
-    monkeypatch.setenv(_programs.ENV, str(tmp_path))
-    assert _programs.root() == tmp_path
+    monkeypatch.setenv(_program_files.ENV, str(tmp_path))
+    assert _program_files.root() == tmp_path
 
 
 def test_a_users_function_is_never_written(cache, q):
@@ -261,7 +261,7 @@ CHILD = textwrap.dedent(
 
 def run_child(folder, env_value=None):
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
-    env[_programs.ENV] = str(folder) if env_value is None else env_value
+    env[_program_files.ENV] = str(folder) if env_value is None else env_value
     return subprocess.Popen(
         [sys.executable, "-c", CHILD, json.dumps(Q.tolist())],
         env=env,
@@ -297,12 +297,12 @@ def test_the_cache_command_says_where_and_clears(cache, q, capsys):
 
     program, _ = fresh(kinematics._fk)
     program(ck.IIWA14, q)
-    assert entries(cache) and _programs.size() > 0
+    assert entries(cache) and _program_files.size() > 0
     assert main(["cache"]) == 0
     out = capsys.readouterr().out
     assert str(cache) in out and "MB" in out
     assert main(["cache", "--clear"]) == 0
-    assert entries(cache) == [] and _programs.size() == 0
+    assert entries(cache) == [] and _program_files.size() == 0
     again, counted = fresh(kinematics._fk)
     np.testing.assert_array_equal(
         np.asarray(again(ck.IIWA14, q)), np.asarray(program(ck.IIWA14, q))
@@ -314,13 +314,13 @@ def test_the_least_recently_used_go_first(cache):
     for n in (1, 2, 3):
         program, _ = fresh(kinematics._fk)
         program(ck.IIWA14, np.broadcast_to(Q, (next(_LENGTHS) + 10 * n, 7)).copy())
-        _programs.wait()
+        _program_files.wait()
     paths = entries(cache)
     assert len(paths) == 3
     for age, path in enumerate(paths):
         os.utime(path, (1000 + age, 1000 + age))
     keep = sum(p.stat().st_size for p in paths[1:])
-    _programs.evict(cache, keep)
+    _program_files.evict(cache, keep)
     assert entries(cache) == paths[1:]
 
 

@@ -269,19 +269,17 @@ def run_view(args) -> int:
 
 def run_cache(args) -> int:
     """`cobot-ik cache`: the folder of the kept programs, its size and bound; `--clear`."""
-    from . import _programs
+    from . import _program_files as files
 
-    base = _programs.root()
+    base = files.root()
     if base is None:
-        print(f"cobot-ik keeps no programs ({_programs.ENV}=0).")
+        print(f"cobot-ik keeps no programs ({files.ENV}=0).")
         return 0
     if args.clear:
-        print(f"cleared {base}: {_programs.clear() / 1e6:.1f} MB freed")
+        print(f"cleared {base}: {files.clear() / 1e6:.1f} MB freed")
         return 0
-    print(f"folder:  {base}  (set {_programs.ENV} to move it, {_programs.ENV}=0 to keep none)")
-    print(f"this installation: {_programs.folder()}")
-    print(
-        f"size:    {_programs.size() / 1e6:.1f} MB of at most {_programs.MAX_BYTES / 2**30:.0f} GiB"
-    )
+    print(f"folder:  {base}  (set {files.ENV} to move it, {files.ENV}=0 to keep none)")
+    print(f"this installation: {files.folder()}")
+    print(f"size:    {files.size() / 1e6:.1f} MB of at most {files.MAX_BYTES / 2**30:.0f} GiB")
     print("clear:   cobot-ik cache --clear (or delete the folder)")
     return 0

@@ -5,32 +5,22 @@ loads instead of tracing, lowering and compiling them again.
 (`fk`, `ik`, `solve`, `track`, ...). Called outside any trace with concrete arguments, it looks
 for the compiled program of these argument shapes, dtypes and static arguments: in this
 process, then in the cache folder (a serialised XLA executable,
-`jax.experimental.serialize_executable`), and only then traces, lowers and compiles it, and
-writes it to the folder from a background thread. Under a trace (an outer `jit`, `grad`,
-`vmap`) it is the plain `jax.jit` function: the program then belongs to the caller's.
+`jax.experimental.serialize_executable`; see `_program_files`), and only then traces, lowers
+and compiles it, and writes it to the folder from a background thread. Under a trace (an outer
+`jit`, `grad`, `vmap`) it is the plain `jax.jit` function: the program then belongs to the
+caller's.
 
 A one-pose `solve` (iiwa 14, float64) takes 14 s to compile and 1.5 s to load (720 kernels);
 JAX's own persistent cache would still trace and lower it (~3 s), and would have to be
 switched on in JAX's global configuration, which a library must not do behind its user's back.
 Nothing of JAX's configuration is changed here.
 
-The folder: `COBOT_IK_CACHE` names it (`0`, `off` or `false`: nothing is kept); by default
-the user's cache folder (`platformdirs.user_cache_dir("cobot-ik")`, e.g.
-`~/.cache/cobot-ik` on Linux). Below it, one folder per cobot-ik version and source, JAX
-version and CPU (`folder()`); above `MAX_BYTES` in all, the least recently used programs are
-deleted. `cobot_ik._programs.root()` says where it is, `size()` how large (bytes), `clear()`
-empties it (or delete the folder).
-
 An entry is used only when everything that shapes the program is the same: the function, its
 static arguments, the arguments' tree, shapes, dtypes and weak types, the precision
 (`jax_enable_x64`) and other traced JAX options, `XLA_FLAGS`, the device, the cobot-ik source
-(a hash of its files), the JAX and jaxlib versions and the CPU's model and features. The whole
-key is stored in the entry and compared on load, and the entry's bytes are checked against a
-SHA-256 digest written with them. A static argument that is not the library's own (a user's
-function as objective, a user's path class) is never written: such programs are compiled in
-each process, as by `jax.jit`. A corrupt entry or an unwritable folder gives one warning and a
-compilation, never an error; entries are written to a temporary file and renamed, so two
-processes filling the folder at once both succeed.
+(a hash of its files), the JAX and jaxlib versions and the CPU's model and features. A static
+argument that is not the library's own (a user's function as objective, a user's path class)
+is never written: such programs are compiled in each process, as by `jax.jit`.
 """
 
 from __future__ import annotations
@@ -39,12 +29,7 @@ import dataclasses
 import functools
 import hashlib
 import os
-import pickle
-import platform
-import sys
-import tempfile
 import threading
-import warnings
 import weakref
 from collections.abc import Callable
 from pathlib import Path
@@ -52,26 +37,9 @@ from pathlib import Path
 import jax
 import numpy as np
 
-__all__ = [
-    "ENV",
-    "MAX_BYTES",
-    "Program",
-    "clear",
-    "evict",
-    "folder",
-    "place_with",
-    "program",
-    "root",
-    "size",
-    "wait",
-]
+from . import _program_files as files
 
-ENV = "COBOT_IK_CACHE"
-"""The environment variable that names the cache folder (`0`, `off`, `false`: no cache)."""
-MAX_BYTES = 2 << 30
-"""The cache's bound (bytes): above it, the least recently used programs are deleted."""
-_MAGIC = b"cobot-ik program 1\n"
-_OFF = ("0", "off", "false", "no")
+__all__ = ["Program", "Unkeyable", "place_with", "program", "stable"]
 
 try:  # (JAX's own test of "no trace in progress"; without it, tracers alone are looked for)
     from jax._src.core import trace_state_clean as _trace_state_clean
@@ -81,112 +49,6 @@ try:  # (the caches that `jax.clear_caches()` clears)
     from jax._src.util import register_cache as _register_cache
 except ImportError:  # pragma: no cover
     _register_cache = None
-
-
-def root() -> Path | None:
-    """The cache folder as configured (`COBOT_IK_CACHE`, else the user's cache folder), or
-    None when keeping programs is turned off."""
-    value = os.environ.get(ENV, "")
-    if value.strip().lower() in _OFF:
-        return None
-    if value:
-        return Path(value).expanduser()
-    import platformdirs
-
-    return Path(platformdirs.user_cache_dir("cobot-ik", appauthor=False))
-
-
-@functools.cache
-def _source_hash() -> str:
-    """SHA-256 of the package's Python files (their paths and bytes)."""
-    digest = hashlib.sha256()
-    base = Path(__file__).resolve().parent
-    for path in sorted(base.rglob("*.py")):
-        digest.update(str(path.relative_to(base)).encode())
-        digest.update(path.read_bytes())
-    return digest.hexdigest()
-
-
-@functools.cache
-def _cpu() -> str:
-    """The CPU's model and feature flags (what XLA compiles for), as one string."""
-    parts = [platform.machine(), platform.processor()]
-    try:
-        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
-            for line in f:
-                name = line.split(":", 1)[0].strip()
-                if name in ("model name", "flags", "Features", "CPU implementer", "CPU part"):
-                    parts.append(line.strip())
-                if not line.strip() and len(parts) > 2:
-                    break  # (the first processor's block)
-    except OSError:
-        pass
-    return "\n".join(parts)
-
-
-def _versions() -> str:
-    import jaxlib
-
-    from . import __version__
-
-    return (
-        f"cobot-ik {__version__} {_source_hash()}; jax {jax.__version__};"
-        f" jaxlib {jaxlib.__version__}"
-    )
-
-
-_TRACED_OPTIONS = (
-    "jax_enable_x64",
-    "jax_default_matmul_precision",
-    "jax_numpy_rank_promotion",
-    "jax_numpy_dtype_promotion",
-    "jax_default_prng_impl",
-    "jax_threefry_partitionable",
-    "jax_enable_checks",
-    "jax_debug_nans",
-    "jax_debug_infs",
-    "jax_disable_jit",
-)
-
-
-def _environment() -> str:
-    """What else shapes a compiled program: JAX's options that change tracing, XLA's flags,
-    the device."""
-    options = []
-    for name in _TRACED_OPTIONS:
-        try:
-            options.append(f"{name}={getattr(jax.config, name)!r}")
-        except (AttributeError, KeyError):  # pragma: no cover (an option a JAX lacks)
-            pass
-    device = jax.devices()[0]
-    return "; ".join(
-        [
-            *options,
-            f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}",
-            f"device={device.platform}:{device.device_kind}:{len(jax.devices())}",
-        ]
-    )
-
-
-def folder() -> Path | None:
-    """This installation's folder in the cache: one per cobot-ik version and source, JAX and
-    jaxlib version, and CPU (None when the cache is off)."""
-    base = root()
-    if base is None:
-        return None
-    import jaxlib
-
-    from . import __version__
-
-    return (
-        base
-        / f"cobot-ik-{__version__}-{_source_hash()[:12]}"
-        / f"jax-{jax.__version__}-jaxlib-{jaxlib.__version__}-{_digest(_cpu())[:12]}"
-    )
-
-
-def _digest(text: str) -> str:
-    return hashlib.sha256(text.encode()).hexdigest()
 
 
 # --- keys ----------------------------------------------------------------------------------------
@@ -315,164 +177,6 @@ def _default_sharding():
     return jax.sharding.SingleDeviceSharding(jax.devices()[0])
 
 
-# --- the store ------------------------------------------------------------------------------------
-
-_warned: set = set()
-_pending: list[threading.Thread] = []
-_pending_lock = threading.Lock()
-
-
-def _warn_once(kind: str, message: str) -> None:
-    if kind not in _warned:
-        _warned.add(kind)
-        warnings.warn(f"cobot-ik: {message}", RuntimeWarning, stacklevel=4)
-
-
-def _path(where: Path, name: str, key: str) -> Path:
-    return where / f"{name.rsplit('.', 1)[-1].strip('_')}-{_digest(key)[:40]}.bin"
-
-
-def _load(path: Path, key: str):
-    """The program stored at `path` under `key`, or None if there is none. A corrupt or
-    foreign entry: a warning (once a process), then None."""
-    try:
-        data = path.read_bytes()
-    except (FileNotFoundError, NotADirectoryError):
-        return None
-    except OSError as err:
-        _warn_once("read", f"cannot read its program cache ({err}); compiling instead.")
-        return None
-    try:
-        if not data.startswith(_MAGIC):
-            raise ValueError("not a cobot-ik program")
-        digest, payload = data[len(_MAGIC) : len(_MAGIC) + 32], data[len(_MAGIC) + 32 :]
-        if hashlib.sha256(payload).digest() != digest:
-            raise ValueError("its checksum does not match")
-        entry = pickle.loads(payload)
-        if entry["key"] != key:
-            return None  # (another program under the same digest prefix: never used)
-        from jax.experimental.serialize_executable import deserialize_and_load
-
-        compiled = deserialize_and_load(entry["executable"], entry["in_tree"], entry["out_tree"])
-    except Exception as err:  # (whatever is wrong with it: compile instead)
-        _warn_once(
-            "corrupt", f"a program in its cache, {path}, is unreadable ({err}); compiling instead."
-        )
-        return None
-    try:
-        os.utime(path)  # (least recently used goes first)
-    except OSError:
-        pass
-    return compiled
-
-
-_OBJECT_CODE = {"linux": b"\x7fELF", "darwin": b"\xcf\xfa\xed\xfe"}
-"""The object files' magic numbers, which a serialised CPU executable holds one of per kernel
-module. One that JAX loaded from its persistent cache (`jax_compilation_cache_dir`) serialises
-without them (jaxlib 0.10.2), and would fail in the next process: "Function ... not found"."""
-
-
-def _store(path: Path, key: str, compiled) -> None:
-    """Write `compiled` to `path` under `key` (serialised, atomically); a warning once a
-    process where it cannot be written."""
-    try:
-        from jax.experimental.serialize_executable import serialize
-
-        executable, in_tree, out_tree = serialize(compiled)
-        if sys.platform in _OBJECT_CODE and _OBJECT_CODE[sys.platform] not in executable:
-            return  # (an executable JAX loaded from its own cache serialises without kernels)
-        payload = pickle.dumps(
-            {"key": key, "executable": executable, "in_tree": in_tree, "out_tree": out_tree},
-            protocol=pickle.HIGHEST_PROTOCOL,
-        )
-    except Exception as err:  # (a backend that cannot serialise: kept in memory)
-        _warn_once("serialise", f"cannot serialise a compiled program ({err}); not kept.")
-        return
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".bin")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                f.write(_MAGIC + hashlib.sha256(payload).digest() + payload)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-    except OSError as err:
-        _warn_once(
-            "write",
-            f"cannot write its program cache in {path.parent} ({err}); programs are compiled"
-            f" in every process (set {ENV} to another folder, or to 0 to keep none).",
-        )
-        return
-    evict(path.parents[2] if len(path.parents) > 2 else path.parent)
-
-
-def _entries(base: Path) -> list[tuple[float, int, Path]]:
-    found = []
-    for path in base.glob("*/*/*.bin"):
-        try:
-            st = path.stat()
-        except OSError:
-            continue
-        found.append((st.st_mtime, st.st_size, path))
-    return found
-
-
-def evict(base: Path, limit: int | None = None) -> None:
-    """Delete the least recently used entries under `base` above `limit` bytes in all."""
-    limit = MAX_BYTES if limit is None else limit
-    entries = sorted(_entries(base))
-    total = sum(size for _, size, _ in entries)
-    for _, size, path in entries:
-        if total <= limit:
-            break
-        path.unlink(missing_ok=True)
-        total -= size
-
-
-def _write_later(path: Path, key: str, compiled) -> None:
-    thread = threading.Thread(target=_store, args=(path, key, compiled), name="cobot-ik-cache")
-    with _pending_lock:
-        _pending[:] = [t for t in _pending if t.is_alive()]
-        _pending.append(thread)
-    thread.start()  # (not a daemon: the interpreter waits for it at exit)
-
-
-def wait() -> None:
-    """Wait until the programs compiled so far are written to the cache."""
-    with _pending_lock:
-        threads = list(_pending)
-    for thread in threads:
-        thread.join()
-
-
-def size() -> int:
-    """Bytes the cache folder holds (all versions)."""
-    base = root()
-    return 0 if base is None or not base.is_dir() else sum(s for _, s, _ in _entries(base))
-
-
-def clear() -> int:
-    """Delete every kept program (all versions); the number of bytes freed."""
-    base = root()
-    if base is None or not base.is_dir():
-        return 0
-    freed = 0
-    for _, n, path in _entries(base):
-        path.unlink(missing_ok=True)
-        freed += n
-    for path in sorted(base.glob("*/*/.tmp-*"), reverse=True):
-        path.unlink(missing_ok=True)
-    for sub in sorted(base.glob("*/*"), reverse=True) + sorted(base.glob("*")):
-        if sub.is_dir():
-            try:
-                sub.rmdir()
-            except OSError:
-                pass
-    return freed
-
-
 _PLACERS: dict[type, Callable] = {}
 
 
@@ -528,7 +232,7 @@ class Program:
     def __call__(self, *args, **kwargs):
         if (_trace_state_clean is not None and not _trace_state_clean()) or kwargs:
             return self.jitted(*args, **kwargs)
-        if os.environ.get(ENV, "").strip().lower() in _OFF:
+        if os.environ.get(files.ENV, "").strip().lower() in files.OFF:
             return self.jitted(*args)
         statics = self.static_argnums
         dynamic, memo = [], []
@@ -565,14 +269,14 @@ class Program:
             if memo in self._programs:
                 return self._programs[memo]
             compiled = None
-            where = folder()
+            where = files.folder()
             try:
                 key = self._key(memo) if where is not None else None
             except Unkeyable:
                 key = None
             if key is not None:
-                path = _path(where, self.name, key)
-                compiled = _load(path, key)
+                path = files.entry_path(where, self.name, key)
+                compiled = files.load(path, key)
                 if compiled is not None:
                     compiled = _Loaded(compiled, self, memo, args, path)
                 else:
@@ -583,7 +287,7 @@ class Program:
     def _compile(self, args, path: Path, key: str):
         """Compile for `args` and write the program to `path` (from a background thread)."""
         compiled = self.jitted.lower(*args).compile()
-        _write_later(path, key, compiled)
+        files.write_later(path, key, compiled)
         return compiled
 
     def _key(self, memo) -> str:
@@ -601,7 +305,7 @@ class Program:
                 parts.append(f"{_treedef(item[0])} {_describe(item[1])}")
             else:
                 parts.append(_describe(item))
-        return "\n".join([*parts, _environment(), _versions(), _cpu()])
+        return "\n".join([*parts, files.environment(), files.versions(), files.cpu()])
 
 
 def _describe(signature) -> str:
@@ -632,7 +336,9 @@ class _Loaded:
         try:
             out = jax.block_until_ready(self.compiled(*dynamic))
         except Exception as err:  # (whatever is wrong with it: compile instead)
-            _warn_once("run", f"a program in its cache, {self.path}, fails ({err}); compiling.")
+            files.warn_once(
+                "run", f"a program in its cache, {self.path}, fails ({err}); compiling."
+            )
             self.path.unlink(missing_ok=True)
             key = self.program._key(self.memo)
             compiled = self.program._compile(self.args, self.path, key)
