@@ -333,3 +333,22 @@ def test_clear_caches_drops_the_programs_of_the_process(cache, q):
     assert program.cache_info() == 0
     program(ck.IIWA14, q)  # (loaded from the folder again)
     assert counted.lowered == 1 and program.cache_info() == 1
+
+
+def solve6(A, b):
+    """A 6x6 solve: LAPACK's custom call, as in the full-Jacobian tracker."""
+    return jnp.linalg.solve(A, b)
+
+
+def test_a_program_with_a_custom_call_is_not_kept(cache):
+    """A program with a custom call (LAPACK's, behind `jnp.linalg`) crashed when loaded in
+    another process (the full-Jacobian tracker's): such programs are compiled in each process
+    and never written."""
+    program = _programs.Program(solve6)
+    A = np.eye(6) + 0.1 * np.arange(36.0).reshape(6, 6) / 36
+    b = np.arange(6.0)
+    x = program(A, b)
+    assert entries(cache) == [] and program.cache_info() == 1
+    assert not _program_files.keepable(program.lower(A, b).compile().as_text())
+    np.testing.assert_allclose(np.asarray(x), np.linalg.solve(A, b), rtol=1e-13)
+    assert _program_files.keepable(kinematics._fk.lower(ck.IIWA14, Q).compile().as_text())

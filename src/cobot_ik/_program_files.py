@@ -42,6 +42,7 @@ __all__ = [
     "environment",
     "evict",
     "folder",
+    "keepable",
     "load",
     "root",
     "size",
@@ -224,12 +225,22 @@ module. One that JAX loaded from its persistent cache (`jax_compilation_cache_di
 without them (jaxlib 0.10.2), and would fail in the next process: "Function ... not found"."""
 
 
+def keepable(hlo: str) -> bool:
+    """Whether a compiled program (its optimised HLO text) may be kept: not one with a custom
+    call (LAPACK's solves and factorisations behind `jnp.linalg`, the full-Jacobian tracker's
+    6x6 solves, `det`): loaded in another process, such a program crashed (jaxlib 0.10.2, a
+    segmentation fault in its first call). Those are compiled in each process."""
+    return "custom-call(" not in hlo
+
+
 def _store(path: Path, key: str, compiled) -> None:
     """Write `compiled` to `path` under `key` (serialised, atomically); a warning once a
     process where it cannot be written."""
     try:
         from jax.experimental.serialize_executable import serialize
 
+        if not keepable(compiled.as_text()):
+            return
         executable, in_tree, out_tree = serialize(compiled)
         if sys.platform in _OBJECT_CODE and _OBJECT_CODE[sys.platform] not in executable:
             return  # (an executable JAX loaded from its own cache serialises without kernels)
