@@ -352,3 +352,14 @@ def test_a_program_with_a_custom_call_is_not_kept(cache):
     assert not _program_files.keepable(program.lower(A, b).compile().as_text())
     np.testing.assert_allclose(np.asarray(x), np.linalg.solve(A, b), rtol=1e-13)
     assert _program_files.keepable(kinematics._fk.lower(ck.IIWA14, Q).compile().as_text())
+
+
+def test_several_processes_of_one_program_keep_nothing(cache, q, monkeypatch):
+    """Under `jax.distributed` a program is compiled for this process's device of the global
+    list: loaded in the other process it failed ("CopyArrays only supports destination device
+    list of the same size"). Such programs are compiled in each process."""
+    monkeypatch.setattr(jax, "process_count", lambda: 2)
+    program, counted = fresh(kinematics._fk)
+    T = program(ck.IIWA14, q)
+    assert counted.lowered == 0 and entries(cache) == []
+    np.testing.assert_array_equal(np.asarray(T), np.asarray(kinematics._fk.jitted(ck.IIWA14, q)))

@@ -137,12 +137,12 @@ def environment() -> str:
             options.append(f"{name}={getattr(jax.config, name)!r}")
         except (AttributeError, KeyError):  # pragma: no cover (an option a JAX lacks)
             pass
-    device = jax.devices()[0]
+    device = jax.local_devices()[0]
     return "; ".join(
         [
             *options,
             f"XLA_FLAGS={os.environ.get('XLA_FLAGS', '')!r}",
-            f"device={device.platform}:{device.device_kind}:{len(jax.devices())}",
+            f"device={device.platform}:{device.device_kind}:{device.id}:{len(jax.devices())}",
         ]
     )
 

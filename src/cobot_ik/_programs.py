@@ -269,7 +269,9 @@ class Program:
             if memo in self._programs:
                 return self._programs[memo]
             compiled = None
-            where = files.folder()
+            # (Several processes of one JAX program, `jax.distributed`: a program is compiled
+            # for this process's device of the global device list; not kept.)
+            where = files.folder() if jax.process_count() == 1 else None
             try:
                 key = self._key(memo) if where is not None else None
             except Unkeyable:
