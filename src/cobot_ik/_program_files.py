@@ -198,8 +198,8 @@ def load(path: Path, key: str):
     try:
         if not data.startswith(_MAGIC):
             raise ValueError("not a cobot-ik program")
-        digest, payload = data[len(_MAGIC) : len(_MAGIC) + 32], data[len(_MAGIC) + 32 :]
-        if hashlib.sha256(payload).digest() != digest:
+        checksum, payload = data[len(_MAGIC) : len(_MAGIC) + 32], data[len(_MAGIC) + 32 :]
+        if hashlib.sha256(payload).digest() != checksum:
             raise ValueError("its checksum does not match")
         entry = pickle.loads(payload)
         if entry["key"] != key:

@@ -190,17 +190,15 @@ def place_with(kind: type, place: Callable) -> None:
 
 
 class Program:
-    """`jax.jit(fn, static_argnums, static_argnames)` whose programs are kept (module doc)."""
+    """`jax.jit(fn, static_argnums)` whose programs are kept (module doc). A call with keyword
+    arguments is the plain `jax.jit` call."""
 
-    def __init__(self, fn: Callable, static_argnums=(), static_argnames=()):
+    def __init__(self, fn: Callable, static_argnums=()):
         functools.update_wrapper(self, fn)
-        self.jitted = jax.jit(fn, static_argnums=static_argnums, static_argnames=static_argnames)
+        self.jitted = jax.jit(fn, static_argnums=static_argnums)
         self.name = f"{fn.__module__}.{fn.__qualname__}"
         self.static_argnums = (
             (static_argnums,) if isinstance(static_argnums, int) else tuple(static_argnums)
-        )
-        self.static_argnames = (
-            (static_argnames,) if isinstance(static_argnames, str) else tuple(static_argnames)
         )
         self._programs: dict = {}
         self._lock = threading.Lock()
@@ -225,9 +223,6 @@ class Program:
 
     def lower(self, *args, **kwargs):
         return self.jitted.lower(*args, **kwargs)
-
-    def eval_shape(self, *args, **kwargs):
-        return self.jitted.eval_shape(*args, **kwargs)
 
     def __call__(self, *args, **kwargs):
         if (_trace_state_clean is not None and not _trace_state_clean()) or kwargs:
@@ -280,7 +275,7 @@ class Program:
                 path = files.entry_path(where, self.name, key)
                 compiled = files.load(path, key)
                 if compiled is not None:
-                    compiled = _Loaded(compiled, self, memo, args, path)
+                    compiled = _Loaded(compiled, self, memo, args, path, key)
                 else:
                     compiled = self._compile(args, path, key)
             self._programs[memo] = compiled
@@ -325,14 +320,9 @@ class _Loaded:
     """A program loaded from the cache, checked by its first call: where that fails (an entry
     that loads but does not run), one warning, the entry deleted, and a compilation."""
 
-    def __init__(self, compiled, program: Program, memo, args, path: Path):
-        self.compiled, self.program, self.memo, self.args, self.path = (
-            compiled,
-            program,
-            memo,
-            args,
-            path,
-        )
+    def __init__(self, compiled, program: Program, memo, args, path: Path, key: str):
+        self.compiled, self.program, self.memo = compiled, program, memo
+        self.args, self.path, self.key = args, path, key
 
     def __call__(self, *dynamic):
         try:
@@ -342,18 +332,15 @@ class _Loaded:
                 "run", f"a program in its cache, {self.path}, fails ({err}); compiling."
             )
             self.path.unlink(missing_ok=True)
-            key = self.program._key(self.memo)
-            compiled = self.program._compile(self.args, self.path, key)
+            compiled = self.program._compile(self.args, self.path, self.key)
             self.program._programs[self.memo] = compiled
             return compiled(*dynamic)
         self.program._programs[self.memo] = self.compiled  # (checked: called directly now)
         return out
 
 
-def program(fn: Callable | None = None, *, static_argnums=(), static_argnames=()):
-    """`Program(fn, ...)`; as a decorator with or without arguments."""
+def program(fn: Callable | None = None, *, static_argnums=()):
+    """`Program(fn, static_argnums)`; as a decorator with or without arguments."""
     if fn is None:
-        return functools.partial(
-            program, static_argnums=static_argnums, static_argnames=static_argnames
-        )
-    return Program(fn, static_argnums, static_argnames)
+        return functools.partial(program, static_argnums=static_argnums)
+    return Program(fn, static_argnums)
