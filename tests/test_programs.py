@@ -17,7 +17,7 @@ import pytest
 from jax._src import compilation_cache
 
 import cobot_ik as ck
-from cobot_ik import _program_files, _programs, analytic, kinematics, swivel
+from cobot_ik import _implicit, _program_files, _programs, analytic, kinematics, swivel
 
 Q = np.array([0.3, -0.4, 0.5, -1.1, 0.2, 0.9, -0.3])
 
@@ -227,6 +227,27 @@ def test_under_a_trace_it_is_the_plain_jit(cache, q):
     assert counted.lowered == 0 and counted.called == 2 and entries(cache) == []
     np.testing.assert_allclose(np.asarray(T), np.asarray(ck.fk(ck.IIWA14, q)), rtol=0, atol=1e-15)
     assert np.all(np.isfinite(np.asarray(g)))
+
+
+def test_a_gradient_runs_kept_programs(cache, monkeypatch):
+    """`jax.grad` of `solve` outside `jit`: the search and the backward pass of its implicit
+    derivative (`_linear_map`) are kept programs, which a new process loads, bit for bit."""
+    T = jnp.asarray(ck.fk(ck.IIWA14, Q))
+    grad = jax.grad(lambda T: jnp.sum(jnp.sin(ck.solve(ck.IIWA14, T, None).q)))
+    found = []
+    for _ in range(2):  # (the second as in a new process: nothing in memory)
+        search, counted_search = fresh(swivel._any_jit)
+        back, counted_back = fresh(_implicit._middle_cotangent)
+        monkeypatch.setattr(swivel, "_any_jit", search)
+        monkeypatch.setattr(_implicit, "_middle_cotangent", back)
+        found.append((np.asarray(grad(T)), counted_search, counted_back))
+    (g, *first), (again, *second) = found
+    assert [c.lowered for c in first] == [1, 1] and [c.called for c in first] == [0, 0]
+    assert [c.lowered for c in second] == [0, 0] and [c.called for c in second] == [0, 0]
+    np.testing.assert_array_equal(again, g)
+    assert np.all(np.isfinite(g)) and np.any(g != 0)
+    names = {path.name.split("-")[0] for path in entries(cache)}
+    assert {"any_jit", "middle_cotangent"} <= names, names
 
 
 def test_stable_descriptions():

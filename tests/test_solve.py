@@ -194,6 +194,30 @@ def test_gradient_of_solve_matches_finite_differences():
         np.testing.assert_allclose(g, (f[:, :3] - f[:, 3:]) / (2 * h), rtol=1e-3, atol=1e-3)
 
 
+def test_derivatives_of_solve_agree_in_every_mode():
+    # The implicit derivative is one linear map whose transpose is a program of its own
+    # (`_linear_map`): forward mode, reverse mode, under `jit` and under `vmap`, one answer.
+    poses = jnp.asarray(random_poses(ROBOT, 2, seed=25))  # (the programs of the test above)
+    direction = jnp.asarray(np.random.default_rng(41).normal(size=(2, 3)))
+    zero = jnp.zeros((2, 3))
+    for objective in (ck.limit_cost, None):
+
+        def scalar(p, objective=objective):
+            return jnp.sum(jnp.sin(ck.solve(ROBOT, poses.at[:, :3, 3].add(p), objective).q))
+
+        g = np.asarray(jax.grad(scalar)(zero))
+        _, forward = jax.jvp(scalar, (zero,), (direction,))
+        np.testing.assert_allclose(float(forward), np.sum(g * np.asarray(direction)), rtol=1e-12)
+    # (objective None: the smaller programs, for the two that compile the search again)
+    np.testing.assert_allclose(np.asarray(jax.jit(jax.grad(scalar))(zero)), g, rtol=1e-12)
+
+    def one(p, T):
+        return jnp.sum(jnp.sin(ck.solve(ROBOT, T.at[:3, 3].add(p), None).q))
+
+    rows = np.asarray(jax.vmap(jax.grad(one))(zero, poses))
+    np.testing.assert_allclose(rows, g, rtol=1e-12, atol=1e-13)
+
+
 def _wrist_on_the_base_axis(robot) -> np.ndarray:
     """A configuration of `robot` whose wrist centre lies on the z0 axis (the shoulder
     singularity): with q3 = 0 the arm is planar, and q4 is bisected until O5's side of the

@@ -23,7 +23,11 @@ program is the smaller there: 5 s against 7-8 s by the closed form). Tangents th
 symbolic zeros (a robot or objective not differentiated) are left out of the program.
 
 `solved` attaches these tangents to a search's answer as a `custom_jvp` (forward and reverse
-mode): the search itself is never traced for derivatives.
+mode): the search itself is never traced for derivatives. The tangents are one
+`_linear_map` whose transpose (`_optimum_cotangent`, `_middle_cotangent`: `jax.linear_transpose`
+of the tangent program) is a kept program too: outside `jit`, a new process's `jax.grad` of a
+one-pose `solve` loads the search and its backward pass (2.2 s after 17-20 s, and 6-9 ms a call
+after 32 ms; iiwa 14, `limit_cost`).
 """
 
 from __future__ import annotations
@@ -37,9 +41,10 @@ import numpy as np
 from jax.custom_derivatives import SymbolicZero
 
 from . import _checks
+from . import _linear_map as linear_map
 from ._math import sincos, tolerances
 from ._objective_args import objective_of
-from ._programs import program
+from ._programs import Program, held, program
 from .analytic import ik_one_branch
 from .closed_form import branch_joints_at, branch_rates, coefficients, dh_angles_at, dh_rates_at
 
@@ -188,27 +193,54 @@ def middle_tangent(x: Live, theta, branch, lo, hi, bounded, ok):
 # --- the derivative, attached to the answer ------------------------------------------------------
 
 
+def _transposed(tangent: Program, statics: tuple, residuals, cotangents) -> list:
+    """The transpose of `tangent(*statics, residuals, tangents)` in the tangents (those of the
+    primal leaves, `residuals[:tree.num_leaves]`, that `mask` marks live)."""
+    tree, mask = statics[-2:]
+    leaves = residuals[: tree.num_leaves]
+    live = [x for x, m in zip(leaves, mask, strict=True) if m]
+    fn = functools.partial(tangent.jitted, *statics, residuals)
+    return jax.linear_transpose(fn, live)(tuple(cotangents))[0]
+
+
 @program(static_argnums=(0, 1, 2))
-def _optimum_tangent(key, tree, mask, leaves, tangents, theta, branch, lo, hi, ok):
+def _optimum_tangent(key, tree, mask, residuals, tangents):
+    *leaves, theta, branch, lo, hi, ok = residuals
     x = Live(leaves, tree, mask, tangents)
     return optimum_tangent(objective_of(key), x, theta, branch, lo, hi, ok)
 
 
+@program(static_argnums=(0, 1, 2))
+def _optimum_cotangent(key, tree, mask, residuals, cotangents):
+    return _transposed(_optimum_tangent, (key, tree, mask), residuals, cotangents)
+
+
 @program(static_argnums=(0, 1))
-def _middle_tangent(tree, mask, leaves, tangents, theta, branch, lo, hi, bounded, ok):
+def _middle_tangent(tree, mask, residuals, tangents):
+    *leaves, theta, branch, lo, hi, bounded, ok = residuals
     x = Live(leaves, tree, mask, tangents)
     return middle_tangent(x, theta, branch, lo, hi, bounded, ok)
+
+
+@program(static_argnums=(0, 1))
+def _middle_cotangent(tree, mask, residuals, cotangents):
+    return _transposed(_middle_tangent, (tree, mask), residuals, cotangents)
 
 
 def solved(fn, key, inputs: tuple, *args):
     """The answer of `fn(*inputs, *args) -> (out, found)`, differentiable in `inputs` (robot,
     poses, the objective's numbers) through `_differentiable`. The search runs on values
-    without derivatives: under `jax.grad` or `jax.jvp` a jitted call whose inputs carry no
-    tangent runs as the plain compiled call, so the search is compiled once, whether or not
-    the caller differentiates."""
+    without derivatives, so that it is compiled once, whether or not the caller
+    differentiates: under `jax.grad` or `jax.jvp` outside `jit` those values are concrete and
+    the search is `fn`'s kept program (`Program.concrete`)."""
     if _checks.is_concrete(inputs):  # nothing to differentiate
         return fn(*inputs, *args)[0]
-    out, found = fn(*jax.lax.stop_gradient(inputs), *args)
+    # The inputs without derivatives as they are (a robot's leaves on the device: `held`), the
+    # others' values. Under `jax.grad` or `jax.jvp` outside `jit` these are concrete: the kept
+    # program.
+    inputs = tuple(held(x) if _checks.is_concrete(x) else x for x in inputs)
+    values = tuple(x if _checks.is_concrete(x) else jax.lax.stop_gradient(x) for x in inputs)
+    out, found = fn.concrete(*values, *args) if _checks.is_concrete(values) else fn(*values, *args)
     return _differentiable(key, out, found, *inputs)
 
 
@@ -226,11 +258,13 @@ def _differentiable_jvp(key, primals, tangents):
     if not any(x.mask):
         d = (jnp.zeros_like(out.swivel), jnp.zeros_like(out.q), jnp.zeros_like(out.value))
     elif key is None:
-        args = (out.swivel, out.branch, found.lo, found.hi, found.bounded, out.ok)
-        d = _middle_tangent(x.tree, x.mask, x.leaves, x.tangents, *args)
+        found = (out.swivel, out.branch, found.lo, found.hi, found.bounded, out.ok)
+        pair, statics = (_middle_tangent, _middle_cotangent), (x.tree, x.mask)
+        d = linear_map.apply(pair, statics, [*x.leaves, *found], x.tangents)
     else:
-        args = (found.swivel, found.branch, found.lo, found.hi, out.ok)
-        d = _optimum_tangent(key, x.tree, x.mask, x.leaves, x.tangents, *args)
+        found = (found.swivel, found.branch, found.lo, found.hi, out.ok)
+        pair, statics = (_optimum_tangent, _optimum_cotangent), (key, x.tree, x.mask)
+        d = linear_map.apply(pair, statics, [*x.leaves, *found], x.tangents)
     d = dict(zip(("swivel", "q", "value"), d, strict=True))
     return out, type(out)(
         *(d.get(name, float0_like(y)) for name, y in zip(out._fields, out, strict=True))

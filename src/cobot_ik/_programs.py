@@ -39,7 +39,7 @@ import numpy as np
 
 from . import _program_files as files
 
-__all__ = ["Program", "Unkeyable", "place_with", "program", "stable"]
+__all__ = ["Program", "Unkeyable", "held", "place_with", "program", "stable"]
 
 try:  # (JAX's own test of "no trace in progress"; without it, tracers alone are looked for)
     from jax._src.core import trace_state_clean as _trace_state_clean
@@ -49,6 +49,10 @@ try:  # (the caches that `jax.clear_caches()` clears)
     from jax._src.util import register_cache as _register_cache
 except ImportError:  # pragma: no cover
     _register_cache = None
+try:  # (the host arrays JAX hands to a derivative rule: NumPy arrays with JAX's type)
+    from jax._src.literals import TypedNdArray as _TypedNdArray
+except ImportError:  # pragma: no cover
+    _TypedNdArray = None
 
 
 # --- keys ----------------------------------------------------------------------------------------
@@ -128,6 +132,9 @@ def _leaf_signature(x):
         return ((), _canonical(np.dtype(kind)), True)
     if kind is bool:
         return ((), np.dtype(bool), False)
+    if kind is _TypedNdArray:
+        aval = x.aval
+        return (aval.shape, aval.dtype, aval.weak_type)
     if isinstance(x, np.generic):
         return ((), _canonical(x.dtype), False)
     return None  # (tracers and anything else: as `jax.jit` does it)
@@ -186,6 +193,12 @@ def place_with(kind: type, place: Callable) -> None:
     _PLACERS[kind] = place
 
 
+def held(arg):
+    """`arg` as kept programs take it (`place_with`; other arguments as they are)."""
+    place = _PLACERS.get(type(arg))
+    return arg if place is None else place(arg)
+
+
 # --- the jitted function --------------------------------------------------------------------------
 
 
@@ -227,6 +240,13 @@ class Program:
     def __call__(self, *args, **kwargs):
         if (_trace_state_clean is not None and not _trace_state_clean()) or kwargs:
             return self.jitted(*args, **kwargs)
+        return self.concrete(*args)
+
+    def concrete(self, *args):
+        """The call on concrete arguments, by the kept program also where a transformation is
+        in progress that does not stage them: the primal values of `jax.grad` or `jax.jvp`
+        outside `jit`, a primitive's evaluation. The answer is then concrete, as that of the
+        jitted function would be. Where an argument is a tracer it is the `jax.jit` call."""
         if os.environ.get(files.ENV, "").strip().lower() in files.OFF:
             return self.jitted(*args)
         statics = self.static_argnums

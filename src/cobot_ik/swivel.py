@@ -243,8 +243,9 @@ def _solve_jit(robot, T, dynamic, key, grid, restarts, steps) -> tuple[Solution,
 
 
 @program
-def _any_jit(robot, T) -> tuple[Solution, _Widest]:
-    """The middle of the widest feasible interval over the eight branches."""
+def _any_jit(robot, T, _=()) -> tuple[Solution, _Widest]:
+    """The middle of the widest feasible interval over the eight branches (the third argument:
+    the objective's numbers, none)."""
     robot, T = _unfolded(robot.astype(T.dtype), T)
     return map_in_chunks(lambda T: _widest(robot, T), (T,), (2,), chunk=WIDEST_CHUNK)
 
@@ -310,7 +311,7 @@ def solve(
     if objective is None:
 
         def widest(T, _):
-            return _implicit.solved(lambda r, T, _: _any_jit(r, T), None, (robot, T, ()))
+            return _implicit.solved(_any_jit, None, (robot, T, ()))
 
         return _checked(_bucketed(widest, T, None), T)
     _check_settings(grid, restarts, steps)
