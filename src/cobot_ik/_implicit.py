@@ -257,14 +257,17 @@ def _differentiable_jvp(key, primals, tangents):
     x = live((robot, T, dynamic), tangents[2:])
     if not any(x.mask):
         d = (jnp.zeros_like(out.swivel), jnp.zeros_like(out.q), jnp.zeros_like(out.value))
-    elif key is None:
-        found = (out.swivel, out.branch, found.lo, found.hi, found.bounded, out.ok)
-        pair, statics = (_middle_tangent, _middle_cotangent), (x.tree, x.mask)
-        d = linear_map.apply(pair, statics, [*x.leaves, *found], x.tangents)
     else:
-        found = (found.swivel, found.branch, found.lo, found.hi, out.ok)
-        pair, statics = (_optimum_tangent, _optimum_cotangent), (key, x.tree, x.mask)
-        d = linear_map.apply(pair, statics, [*x.leaves, *found], x.tangents)
+        # (the tangents' shapes and dtypes: those of the outputs they belong to)
+        outputs = (out.swivel, out.q, out.value)
+        avals = [jax.ShapeDtypeStruct(jnp.shape(y), y.dtype) for y in outputs]
+        if key is None:
+            found = (out.swivel, out.branch, found.lo, found.hi, found.bounded, out.ok)
+            pair, statics = (_middle_tangent, _middle_cotangent), (x.tree, x.mask)
+        else:
+            found = (found.swivel, found.branch, found.lo, found.hi, out.ok)
+            pair, statics = (_optimum_tangent, _optimum_cotangent), (key, x.tree, x.mask)
+        d = linear_map.apply(pair, statics, [*x.leaves, *found], x.tangents, avals)
     d = dict(zip(("swivel", "q", "value"), d, strict=True))
     return out, type(out)(
         *(d.get(name, float0_like(y)) for name, y in zip(out._fields, out, strict=True))

@@ -18,8 +18,6 @@ batches it, and a derivative of the map (a second-order derivative) differentiat
 
 from __future__ import annotations
 
-import functools
-
 import jax
 from jax.extend.core import Primitive
 from jax.interpreters import ad, batching, mlir
@@ -32,11 +30,19 @@ linear_map_p = Primitive("cobot_ik_linear_map")
 linear_map_p.multiple_results = True
 
 
-def apply(pair: tuple[Program, Program], statics: tuple, residuals, linear) -> list:
+def apply(pair: tuple[Program, Program], statics: tuple, residuals, linear, out_avals) -> list:
     """`pair[0](*statics, residuals, linear)` (flat lists of arrays in and out), differentiable
-    with `pair[1]` as its transpose in `linear`. `statics` are hashable static arguments."""
+    with `pair[1]` as its transpose in `linear`. `statics` are hashable static arguments;
+    `out_avals` the outputs' shapes and dtypes (`jax.ShapeDtypeStruct`s: given, so that a new
+    process need not trace the map to learn them; the transpose's are those of `linear`)."""
+    avals = tuple(jax.core.ShapedArray(a.shape, a.dtype) for a in out_avals)
     return linear_map_p.bind(
-        *residuals, *linear, pair=tuple(pair), statics=tuple(statics), n_res=len(residuals)
+        *residuals,
+        *linear,
+        pair=tuple(pair),
+        statics=tuple(statics),
+        n_res=len(residuals),
+        out_avals=avals,
     )
 
 
@@ -47,36 +53,31 @@ def _call(args, pair, statics, n_res, traced: bool) -> list:
     return list(fn(*statics, list(args[:n_res]), list(args[n_res:])))
 
 
-def _impl(*args, pair, statics, n_res):
+def _impl(*args, pair, statics, n_res, out_avals):
     return _call(args, pair, statics, n_res, traced=False)
 
 
-@functools.lru_cache(maxsize=256)
-def _shapes(pair, statics, n_res, avals: tuple) -> tuple:
-    structs = [jax.ShapeDtypeStruct(a.shape, a.dtype, weak_type=a.weak_type) for a in avals]
-    out = jax.eval_shape(lambda *args: _call(args, pair, statics, n_res, True), *structs)
-    return tuple(jax.core.ShapedArray(o.shape, o.dtype, weak_type=o.weak_type) for o in out)
+def _abstract_eval(*avals, pair, statics, n_res, out_avals):
+    return list(out_avals)
 
 
-def _abstract_eval(*avals, pair, statics, n_res):
-    return list(_shapes(pair, statics, n_res, tuple(avals)))
-
-
-def _transpose(cts, *args, pair, statics, n_res):
-    residuals = args[:n_res]
+def _transpose(cts, *args, pair, statics, n_res, out_avals):
+    residuals, linear = args[:n_res], args[n_res:]
     if any(ad.is_undefined_primal(x) for x in residuals):  # pragma: no cover (not linear there)
         raise NotImplementedError("a linear map is linear in its linear arguments only.")
     cts = [ad.instantiate_zeros(ct) for ct in cts]
-    back = linear_map_p.bind(*residuals, *cts, pair=pair[::-1], statics=statics, n_res=n_res)
-    return [None] * n_res + back
+    back = tuple(x.aval for x in linear)
+    return [None] * n_res + linear_map_p.bind(
+        *residuals, *cts, pair=pair[::-1], statics=statics, n_res=n_res, out_avals=back
+    )
 
 
-def _jvp(primals, tangents, pair, statics, n_res):
+def _jvp(primals, tangents, pair, statics, n_res, out_avals):
     tangents = [ad.instantiate_zeros(t) for t in tangents]
     return jax.jvp(lambda *args: _call(args, pair, statics, n_res, True), primals, tangents)
 
 
-def _batch(args, dims, pair, statics, n_res):
+def _batch(args, dims, pair, statics, n_res, out_avals):
     # (`dims`: an int or None, not mapped, per argument, as `jax.vmap`'s `in_axes`)
     out = jax.vmap(lambda *a: _call(a, pair, statics, n_res, True), in_axes=list(dims))(*args)
     return out, [0] * len(out)
@@ -90,7 +91,7 @@ batching.primitive_batchers[linear_map_p] = _batch
 mlir.register_lowering(
     linear_map_p,
     mlir.lower_fun(
-        lambda *args, pair, statics, n_res: _call(args, pair, statics, n_res, True),
+        lambda *args, pair, statics, n_res, out_avals: _call(args, pair, statics, n_res, True),
         multiple_results=True,
     ),
 )
