@@ -26,8 +26,8 @@ symbolic zeros (a robot or objective not differentiated) are left out of the pro
 mode): the search itself is never traced for derivatives. The tangents are one
 `_linear_map` whose transpose (`_optimum_cotangent`, `_middle_cotangent`: `jax.linear_transpose`
 of the tangent program) is a kept program too: outside `jit`, a new process's `jax.grad` of a
-one-pose `solve` loads the search and its backward pass (2.2 s after 17-20 s, and 6-9 ms a call
-after 32 ms; iiwa 14, `limit_cost`).
+one-pose `solve` loads the search and its backward pass (1.7 s after 17-20 s, and 6-11 ms a
+call after 32 ms; iiwa 14, `limit_cost`).
 """
 
 from __future__ import annotations
