@@ -8,7 +8,9 @@ process, then in the cache folder (a serialised XLA executable,
 `jax.experimental.serialize_executable`; see `_program_files`), and only then traces, lowers
 and compiles it, and writes it to the folder from a background thread. Under a trace (an outer
 `jit`, `grad`, `vmap`) it is the plain `jax.jit` function: the program then belongs to the
-caller's.
+caller's. `Program.concrete` is the kept program's call also inside a transformation, for
+arguments that are concrete there (the values of a derivative's primal under `jax.grad`
+outside `jit`, a primitive's evaluation).
 
 A one-pose `solve` (iiwa 14, float64) takes 14 s to compile and 1.5 s to load (720 kernels);
 JAX's own persistent cache would still trace and lower it (~3 s), and would have to be
@@ -255,9 +257,8 @@ class Program:
             if i in statics:
                 memo.append(arg)
                 continue
-            place = _PLACERS.get(type(arg))
-            if place is not None:
-                arg = place(arg)
+            if type(arg) in _PLACERS:
+                arg = held(arg)
                 signature = _held_signature(arg)
             else:
                 signature = _signature(arg)
