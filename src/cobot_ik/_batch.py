@@ -128,11 +128,10 @@ def aligned_call(fn: Callable, args: tuple, core_ndims: tuple[int, ...], bucket:
 
     With `bucket`, a batch (an empty one too) is padded to `bucket_length` instead: for a
     jitted `fn` that compiles slowly and runs fast, fewer lengths are compiled."""
-    batch = jnp.broadcast_shapes(
-        *(a.shape[: a.ndim - k] for a, k in zip(args, core_ndims, strict=True))
-    )
-    if batch == ():
+    shapes = [a.shape[: a.ndim - k] for a, k in zip(args, core_ndims, strict=True)]
+    if not any(shapes):  # (one pose: no broadcasting to do)
         return fn(*args)
+    batch = jnp.broadcast_shapes(*shapes)
     n = math.prod(batch)
     m = bucket_length(n) if bucket else aligned_length(n)
     return _unflatten_all(fn(*_flatten_all(tuple(args), tuple(core_ndims), batch, m)), batch)

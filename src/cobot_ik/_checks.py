@@ -6,16 +6,23 @@ they are concrete; under `jit` the solvers report bad values through `status` in
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from . import _math
+from ._programs import tracing
 from .status import Status
+
+_ARRAYS = (np.ndarray, type(jnp.zeros(())))
 
 
 def is_concrete(*xs) -> bool:
     """True when no argument is a tracer (so its values can be read)."""
+    if not tracing() or all(type(x) in _ARRAYS for x in xs):  # (no tree to walk)
+        return True
     return not any(isinstance(x, jax.core.Tracer) for x in jax.tree.leaves(xs))
 
 
@@ -40,6 +47,8 @@ def _on_host(x, typed: bool) -> np.ndarray | None:
     a Python number where `typed`, i.e. where a dtype will be imposed: a Python float alone is
     weakly typed in JAX), else None. The checks of small inputs then cost microseconds, and
     the compiled program takes the NumPy array as it is."""
+    if type(x) is np.ndarray:
+        return x if x.dtype.kind in "biuf" else None
     if isinstance(x, np.ndarray | np.generic | list | tuple) or (
         typed and isinstance(x, float | int) and not isinstance(x, bool)
     ):
@@ -49,6 +58,18 @@ def _on_host(x, typed: bool) -> np.ndarray | None:
             return None
         return a if a.dtype.kind in "biuf" else None
     return None
+
+
+_CANONICAL: dict = {}
+
+
+def _canonical(dtype) -> np.dtype:
+    """JAX's canonical dtype of `dtype` under the precision in force, looked up once."""
+    key = (dtype, jax.config.read("jax_enable_x64"))
+    found = _CANONICAL.get(key)
+    if found is None:
+        found = _CANONICAL[key] = np.dtype(jax.dtypes.canonicalize_dtype(dtype))
+    return found
 
 
 def float_array(x, name: str, dtype=None) -> jax.Array | np.ndarray:
@@ -61,7 +82,7 @@ def float_array(x, name: str, dtype=None) -> jax.Array | np.ndarray:
             dtype = host.dtype if host.dtype.kind == "f" else np.float64
             if np.finfo(dtype).bits < 32:  # (float16: solved in float32)
                 dtype = np.float32
-        return host.astype(jax.dtypes.canonicalize_dtype(dtype), copy=False)
+        return host.astype(_canonical(dtype), copy=False)
     try:
         x = jnp.asarray(x)
     except TypeError as err:
@@ -73,15 +94,33 @@ def float_array(x, name: str, dtype=None) -> jax.Array | np.ndarray:
     return x.astype(dtype)
 
 
+SMALL = 64
+"""Arrays of at most this many elements are checked in Python on their values (`tolist`), not
+by NumPy's reductions: a one-pose call then costs about 20 µs less. Measured on a one-pose
+`fk` (2 cores): `np.all(np.abs(q) <= b)` costs 6 µs alone, but the compiled call after it
+then takes 30-40 µs more than it does after a check in Python (0.6 µs)."""
+
+
+def _values(x: np.ndarray) -> list | None:
+    """The values of a small array as a flat Python list, else None."""
+    return x.ravel().tolist() if x.size <= SMALL else None
+
+
 def finite(x: jax.Array, name: str, bound: float | None = None) -> None:
     """Raise `ValueError` unless the concrete `x` is finite (and within ±`bound`)."""
-    if not is_concrete(x):
-        return
-    x = np.asarray(x)
+    if type(x) is not np.ndarray:
+        if not is_concrete(x):
+            return
+        x = np.asarray(x)
+    values = _values(x)
     if bound is None:
-        if not np.all(np.isfinite(x)):
+        if not (all(map(math.isfinite, values)) if values is not None else np.isfinite(x).all()):
             raise ValueError(f"{name} must be finite (found NaN or inf).")
-    elif not np.all(np.abs(x) <= bound):  # (NaN fails too)
+    elif values is not None:
+        for value in values:
+            if not -bound <= value <= bound:  # (NaN fails too)
+                raise ValueError(f"{name} must be finite and within ±{bound:g} rad, got {value}.")
+    elif not np.all(np.abs(x) <= bound):
         worst = x.ravel()[np.argmax(~(np.abs(x.ravel()) <= bound))]
         raise ValueError(f"{name} must be finite and within ±{bound:g} rad, got {worst}.")
 
@@ -95,6 +134,14 @@ def joints(q, name: str = "q", n: int = 7, dtype=None) -> jax.Array | np.ndarray
     return q
 
 
+_FULL = (np.dtype(np.float32), np.dtype(np.float64))
+
+
+def _half(dtype) -> bool:
+    """True for a floating dtype of fewer than 32 bits (float16, bfloat16, ...)."""
+    return bool(jnp.issubdtype(dtype, jnp.floating) and jnp.finfo(dtype).bits < 32)
+
+
 def pose(T, name: str = "T") -> jax.Array | np.ndarray:
     """Check the shape of a `(..., 4, 4)` transform and return it as a float array.
 
@@ -102,7 +149,7 @@ def pose(T, name: str = "T") -> jax.Array | np.ndarray:
     and call it only when something was flagged, to say what is wrong.
     """
     given = getattr(T, "dtype", None)
-    if given is not None and jnp.issubdtype(given, jnp.floating) and jnp.finfo(given).bits < 32:
+    if given is not None and given not in _FULL and _half(given):
         raise ValueError(
             f"{name} is {np.dtype(given).name}: its rotations are orthonormal only to about 1e-3;"
             " give the poses in float32 or float64."
@@ -136,6 +183,9 @@ def pose_values(T, name: str = "T") -> None:
         raise ValueError(f"{name}[..., 3, :] must be (0, 0, 0, 1), off by {row_error:.2e}.")
 
 
+_INVALID = int(Status.INVALID_INPUT)
+
+
 def explain_flagged(status, T, finite_too: tuple = (), bound: float | None = None) -> None:
     """Outside `jit`, where `status` (int `Status` flags) marks a pose INVALID_INPUT (the
     solvers check the values in the graph), raise the `ValueError` that says what is wrong:
@@ -143,8 +193,13 @@ def explain_flagged(status, T, finite_too: tuple = (), bound: float | None = Non
     (poses) not finite rigid transforms. Nothing under a trace."""
     if isinstance(status, jax.core.Tracer):
         return
-    if not np.any(np.asarray(status) & int(Status.INVALID_INPUT)):
-        return  # (the usual case: one read of the flags)
+    flags = np.asarray(status)
+    values = _values(flags)
+    if values is not None:
+        if not any(value & _INVALID for value in values):
+            return  # (the usual case: one read of the flags)
+    elif not (flags & _INVALID).any():
+        return
     if is_concrete(T, *(x for x, _ in finite_too)):
         for x, name in finite_too:
             finite(x, name, bound)

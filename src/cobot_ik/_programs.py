@@ -41,7 +41,10 @@ import numpy as np
 
 from . import _program_files as files
 
-__all__ = ["Program", "Unkeyable", "held", "place_with", "program", "stable"]
+_environ_get = os.environ.get
+_read_config = jax.config.read
+
+__all__ = ["Program", "Unkeyable", "held", "place_with", "program", "stable", "tracing"]
 
 try:  # (JAX's own test of "no trace in progress"; without it, tracers alone are looked for)
     from jax._src.core import trace_state_clean as _trace_state_clean
@@ -55,6 +58,13 @@ try:  # (the host arrays JAX hands to a derivative rule: NumPy arrays with JAX's
     from jax._src.literals import TypedNdArray as _TypedNdArray
 except ImportError:  # pragma: no cover
     _TypedNdArray = None
+
+
+def tracing() -> bool:
+    """True while a JAX transformation is in progress (`jit`, `grad`, `vmap`, ...), where an
+    argument may be a tracer; False at the top level, where none can be (JAX's own test, read
+    in a fraction of a microsecond; without it, True: the callers then look at the values)."""
+    return _trace_state_clean is None or not _trace_state_clean()
 
 
 # --- keys ----------------------------------------------------------------------------------------
@@ -145,10 +155,10 @@ def _leaf_signature(x):
 _CANONICAL: dict = {}
 
 
-def _canonical(dtype: np.dtype) -> np.dtype:
+def _canonical(dtype: np.dtype, x64: bool | None = None) -> np.dtype:
     """`dtype` as JAX computes in it under the precision in force (float64 -> float32 without
-    `jax_enable_x64`)."""
-    key = (dtype, jax.config.read("jax_enable_x64"))
+    `jax_enable_x64`; `x64` that flag where the caller has read it)."""
+    key = (dtype, _read_config("jax_enable_x64") if x64 is None else x64)
     found = _CANONICAL.get(key)
     if found is None:
         found = _CANONICAL[key] = np.dtype(jax.dtypes.canonicalize_dtype(dtype))
@@ -157,27 +167,30 @@ def _canonical(dtype: np.dtype) -> np.dtype:
 
 def _signature(arg):
     """`_leaf_signature` of every leaf of `arg` with its tree, or None."""
-    if type(arg) in (np.ndarray, _ARRAY):
+    if type(arg) in (np.ndarray, _ARRAY) or isinstance(arg, np.generic):
         return _leaf_signature(arg)
     leaves, tree = jax.tree.flatten(arg)
     signature = tuple(_leaf_signature(x) for x in leaves)
     return None if None in signature else (tree, signature)
 
 
-_HELD: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-"""The signatures of placed arguments (`place_with`), made once per object."""
+_HELD: dict = {}
+"""The signatures of placed arguments (`place_with`), made once per object: `id -> (object,
+signature)`, dropped with the object (a plain dict by `id` is read in a tenth of the time of a
+`WeakKeyDictionary`, which makes a weak reference at every lookup)."""
 
 
 def _held_signature(arg):
-    try:
-        return _HELD[arg]
-    except (KeyError, TypeError):
-        pass
+    found = _HELD.get(id(arg))
+    if found is not None and found[0]() is arg:
+        return found[1]
     signature = _signature(arg)
+    key = id(arg)
     try:
-        _HELD[arg] = signature
+        ref = weakref.ref(arg, lambda _: _HELD.pop(key, None))
     except TypeError:
-        pass
+        return signature
+    _HELD[key] = (ref, signature)
     return signature
 
 
@@ -240,7 +253,7 @@ class Program:
         return self.jitted.lower(*args, **kwargs)
 
     def __call__(self, *args, **kwargs):
-        if (_trace_state_clean is not None and not _trace_state_clean()) or kwargs:
+        if kwargs or tracing():
             return self.jitted(*args, **kwargs)
         return self.concrete(*args)
 
@@ -249,16 +262,21 @@ class Program:
         in progress that does not stage them: the primal values of `jax.grad` or `jax.jvp`
         outside `jit`, a primitive's evaluation. The answer is then concrete, as that of the
         jitted function would be. Where an argument is a tracer it is the `jax.jit` call."""
-        if os.environ.get(files.ENV, "").strip().lower() in files.OFF:
+        off = _environ_get(files.ENV)
+        if off is not None and off.strip().lower() in files.OFF:
             return self.jitted(*args)
+        x64 = _read_config("jax_enable_x64")
         statics = self.static_argnums
         dynamic, memo = [], []
         for i, arg in enumerate(args):
             if i in statics:
                 memo.append(arg)
                 continue
-            if type(arg) in _PLACERS:
-                arg = held(arg)
+            kind = type(arg)
+            if kind is np.ndarray:  # (the usual argument: its signature inline)
+                signature = (arg.shape, _canonical(arg.dtype, x64), False)
+            elif kind in _PLACERS:
+                arg = _PLACERS[kind](arg)
                 signature = _held_signature(arg)
             else:
                 signature = _signature(arg)
@@ -266,7 +284,7 @@ class Program:
                 return self.jitted(*args)
             memo.append(signature)
             dynamic.append(arg)
-        memo.append(jax.config.read("jax_enable_x64"))
+        memo.append(x64)
         try:
             memo = tuple(memo)
             compiled = self._programs.get(memo, False)

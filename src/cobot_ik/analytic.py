@@ -163,7 +163,8 @@ def _pose_and_swivel(T, swivel):
     T = _checks.pose(T, "T")
     swivel = _checks.float_array(swivel, "swivel", T.dtype)
     try:
-        np.broadcast_shapes(T.shape[:-2], swivel.shape)
+        if swivel.ndim:  # (a scalar broadcasts with any batch)
+            np.broadcast_shapes(T.shape[:-2], swivel.shape)
     except ValueError as err:
         raise ValueError(
             f"swivel of shape {swivel.shape} does not broadcast with the poses' batch shape"
