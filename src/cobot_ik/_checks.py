@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _math
-from ._programs import tracing
+from ._programs import canonical, tracing
 from .status import Status
 
 _ARRAYS = (np.ndarray, type(jnp.zeros(())))
@@ -60,18 +60,6 @@ def _on_host(x, typed: bool) -> np.ndarray | None:
     return None
 
 
-_CANONICAL: dict = {}
-
-
-def _canonical(dtype) -> np.dtype:
-    """JAX's canonical dtype of `dtype` under the precision in force, looked up once."""
-    key = (dtype, jax.config.read("jax_enable_x64"))
-    found = _CANONICAL.get(key)
-    if found is None:
-        found = _CANONICAL[key] = np.dtype(jax.dtypes.canonicalize_dtype(dtype))
-    return found
-
-
 def float_array(x, name: str, dtype=None) -> jax.Array | np.ndarray:
     """`x` as a floating array (`dtype` if given, else its own, float32 for a half precision,
     or the default float), in JAX's canonical dtype; host data (NumPy, lists) stays a NumPy
@@ -82,7 +70,7 @@ def float_array(x, name: str, dtype=None) -> jax.Array | np.ndarray:
             dtype = host.dtype if host.dtype.kind == "f" else np.float64
             if np.finfo(dtype).bits < 32:  # (float16: solved in float32)
                 dtype = np.float32
-        return host.astype(_canonical(dtype), copy=False)
+        return host.astype(canonical(np.dtype(dtype)), copy=False)
     try:
         x = jnp.asarray(x)
     except TypeError as err:
@@ -101,7 +89,7 @@ by NumPy's reductions: a one-pose call then costs about 20 µs less. Measured on
 then takes 30-40 µs more than it does after a check in Python (0.6 µs)."""
 
 
-def _values(x: np.ndarray) -> list | None:
+def small_values(x: np.ndarray) -> list | None:
     """The values of a small array as a flat Python list, else None."""
     return x.ravel().tolist() if x.size <= SMALL else None
 
@@ -112,7 +100,7 @@ def finite(x: jax.Array, name: str, bound: float | None = None) -> None:
         if not is_concrete(x):
             return
         x = np.asarray(x)
-    values = _values(x)
+    values = small_values(x)
     if bound is None:
         if not (all(map(math.isfinite, values)) if values is not None else np.isfinite(x).all()):
             raise ValueError(f"{name} must be finite (found NaN or inf).")
@@ -194,7 +182,7 @@ def explain_flagged(status, T, finite_too: tuple = (), bound: float | None = Non
     if isinstance(status, jax.core.Tracer):
         return
     flags = np.asarray(status)
-    values = _values(flags)
+    values = small_values(flags)
     if values is not None:
         if not any(value & _INVALID for value in values):
             return  # (the usual case: one read of the flags)

@@ -15,6 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _checks
+from ._programs import canonical
 
 
 def is_dynamic(leaf) -> bool:
@@ -24,12 +25,14 @@ def is_dynamic(leaf) -> bool:
 def _as_traced(leaf, dtype):
     if dtype is None or isinstance(leaf, int):
         return leaf
-    weak = type(leaf) is float or (
-        isinstance(leaf, jax.Array) and leaf.weak_type and jnp.issubdtype(leaf.dtype, jnp.floating)
-    )
-    if weak:
+    if type(leaf) is float:
+        return np.asarray(leaf, canonical(np.dtype(dtype)))
+    if isinstance(leaf, np.ndarray | np.generic):  # (host numbers stay on the host: a
+        # compiled call takes them as JAX arrays of their dtype, without a `device_put`)
+        return np.asarray(leaf).astype(canonical(leaf.dtype), copy=False)
+    if leaf.weak_type and jnp.issubdtype(leaf.dtype, jnp.floating):
         return jnp.asarray(leaf, dtype)
-    return jnp.asarray(leaf)  # (NumPy numbers: the same program as JAX arrays of their dtype)
+    return leaf
 
 
 def split_objective(objective, dtype=None):
@@ -74,11 +77,13 @@ def per_pose_numbers(objective, batch: tuple):
         return ()
     leaves = []
     for _, name, value in places:
-        value = jnp.asarray(value)
-        if _checks.is_concrete(value) and not np.all(np.isfinite(np.asarray(value))):
-            raise ValueError(f"objective {name} must be finite (found NaN or inf).")
+        if not isinstance(value, np.ndarray):
+            value = jnp.asarray(value)
+        if _checks.is_concrete(value):
+            _checks.finite(np.asarray(value), f"objective {name}")
+        broadcast = np.broadcast_to if isinstance(value, np.ndarray) else jnp.broadcast_to
         try:
-            leaves.append(jnp.broadcast_to(value, (*batch, 7)))
+            leaves.append(broadcast(value, (*batch, 7)))
         except ValueError as err:
             raise ValueError(
                 f"objective {name} of shape {value.shape} does not broadcast with the poses'"

@@ -44,7 +44,16 @@ from . import _program_files as files
 _environ_get = os.environ.get
 _read_config = jax.config.read
 
-__all__ = ["Program", "Unkeyable", "held", "place_with", "program", "stable", "tracing"]
+__all__ = [
+    "Program",
+    "Unkeyable",
+    "canonical",
+    "held",
+    "place_with",
+    "program",
+    "stable",
+    "tracing",
+]
 
 try:  # (JAX's own test of "no trace in progress"; without it, tracers alone are looked for)
     from jax._src.core import trace_state_clean as _trace_state_clean
@@ -135,27 +144,27 @@ def _leaf_signature(x):
     array on another device than the default one)."""
     kind = type(x)
     if kind is np.ndarray:
-        return (x.shape, _canonical(x.dtype), False)
+        return (x.shape, canonical(x.dtype), False)
     if kind is _ARRAY:
         if x.committed and x.sharding != _default_sharding():
             return None
         return (x.shape, x.dtype, x.weak_type)
     if kind in (float, int, complex):
-        return ((), _canonical(np.dtype(kind)), True)
+        return ((), canonical(np.dtype(kind)), True)
     if kind is bool:
         return ((), np.dtype(bool), False)
     if kind is _TypedNdArray:
         aval = x.aval
         return (aval.shape, aval.dtype, aval.weak_type)
     if isinstance(x, np.generic):
-        return ((), _canonical(x.dtype), False)
+        return ((), canonical(x.dtype), False)
     return None  # (tracers and anything else: as `jax.jit` does it)
 
 
 _CANONICAL: dict = {}
 
 
-def _canonical(dtype: np.dtype, x64: bool | None = None) -> np.dtype:
+def canonical(dtype: np.dtype, x64: bool | None = None) -> np.dtype:
     """`dtype` as JAX computes in it under the precision in force (float64 -> float32 without
     `jax_enable_x64`; `x64` that flag where the caller has read it)."""
     key = (dtype, _read_config("jax_enable_x64") if x64 is None else x64)
@@ -274,7 +283,7 @@ class Program:
                 continue
             kind = type(arg)
             if kind is np.ndarray:  # (the usual argument: its signature inline)
-                signature = (arg.shape, _canonical(arg.dtype, x64), False)
+                signature = (arg.shape, canonical(arg.dtype, x64), False)
             elif kind in _PLACERS:
                 arg = _PLACERS[kind](arg)
                 signature = _held_signature(arg)

@@ -143,10 +143,11 @@ def _joint_array(x, name: str, least=None) -> np.ndarray:
         raise ValueError(f"Nearest {name} must be an array of numbers.") from err
     if x.ndim < 1 or x.shape[-1] != 7:
         raise ValueError(f"Nearest {name} must have shape (..., 7), got {x.shape}.")
-    if not np.all(np.isfinite(x)):
-        raise ValueError(f"Nearest {name} must be finite (found NaN or inf).")
-    if least is not None and np.any(x < least):
-        raise ValueError(f"Nearest {name} must be >= {least}, got {x}.")
+    _checks.finite(x, f"Nearest {name}")
+    if least is not None:
+        values = _checks.small_values(x)
+        if any(v < least for v in values) if values is not None else np.any(x < least):
+            raise ValueError(f"Nearest {name} must be >= {least}, got {x}.")
     return x
 
 
