@@ -60,17 +60,29 @@ def _on_host(x, typed: bool) -> np.ndarray | None:
     return None
 
 
+_HOST_FLOAT: dict = {}
+
+
+def _host_float(given: np.dtype, dtype) -> np.dtype:
+    """The dtype `float_array` gives host data of dtype `given`, found once per pair."""
+    key = (given, dtype, jax.config.read("jax_enable_x64"))
+    found = _HOST_FLOAT.get(key)
+    if found is None:
+        if dtype is None:
+            dtype = given if given.kind == "f" else np.float64
+            if np.finfo(dtype).bits < 32:  # (float16: solved in float32)
+                dtype = np.float32
+        found = _HOST_FLOAT[key] = canonical(np.dtype(dtype))
+    return found
+
+
 def float_array(x, name: str, dtype=None) -> jax.Array | np.ndarray:
     """`x` as a floating array (`dtype` if given, else its own, float32 for a half precision,
     or the default float), in JAX's canonical dtype; host data (NumPy, lists) stays a NumPy
     array."""
     host = _on_host(x, dtype is not None)
     if host is not None:
-        if dtype is None:
-            dtype = host.dtype if host.dtype.kind == "f" else np.float64
-            if np.finfo(dtype).bits < 32:  # (float16: solved in float32)
-                dtype = np.float32
-        return host.astype(canonical(np.dtype(dtype)), copy=False)
+        return host.astype(_host_float(host.dtype, dtype), copy=False)
     try:
         x = jnp.asarray(x)
     except TypeError as err:
