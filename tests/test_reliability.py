@@ -156,6 +156,25 @@ def test_joint_angles_beyond_the_range_of_sincos_are_refused_by_fk():
         ck.fk(ck.IIWA14, np.full(7, 1e30))
 
 
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -1e30])
+def test_bad_numbers_are_refused_alike_in_small_and_large_arrays(bad):
+    """Small arrays are checked in Python, large ones in NumPy: the same refusal either way."""
+    messages = set()
+    for shape in [(7,), (1, 7), (9, 7), (10, 7), (3, 5, 7)]:  # 7 to 105 values
+        q, weights = np.full(shape, 0.3), np.ones(shape)
+        q.reshape(-1)[q.size // 2 + 1] = bad
+        weights.reshape(-1)[q.size // 2 + 1] = -1.0
+        with pytest.raises(ValueError, match="q must be finite and within") as caught:
+            ck.fk(ck.IIWA14, q)
+        messages.add(str(caught.value))
+        if not np.isfinite(bad):
+            with pytest.raises(ValueError, match="Nearest reference must be finite"):
+                ck.objectives.Nearest(q)
+        with pytest.raises(ValueError, match="Nearest weights must be >= 0"):
+            ck.objectives.Nearest(np.zeros(shape), weights=weights)
+    assert len(messages) == 1, messages  # (the bad value named the same way)
+
+
 def test_float16_poses_are_refused_with_the_reason():
     T = np.asarray(ck.fk(ck.IIWA14, np.zeros(7) + 0.3)).astype(np.float16)
     with pytest.raises(ValueError, match="T is float16: its rotations are orthonormal only"):

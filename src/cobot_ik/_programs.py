@@ -184,9 +184,9 @@ def _signature(arg):
 
 
 _HELD: dict = {}
-"""The signatures of placed arguments (`place_with`), made once per object: `id -> (object,
-signature)`, dropped with the object (a plain dict by `id` is read in a tenth of the time of a
-`WeakKeyDictionary`, which makes a weak reference at every lookup)."""
+"""The signatures of placed arguments (`place_with`), made once per object: `id -> (weak
+reference, signature)`, dropped with the object (a plain dict by `id` is read in a tenth of the
+time of a `WeakKeyDictionary`, which makes a weak reference at every lookup)."""
 
 
 def _held_signature(arg):
