@@ -45,6 +45,7 @@ _environ_get = os.environ.get
 _read_config = jax.config.read
 
 __all__ = [
+    "ByObject",
     "Program",
     "Unkeyable",
     "canonical",
@@ -183,24 +184,38 @@ def _signature(arg):
     return None if None in signature else (tree, signature)
 
 
-_HELD: dict = {}
-"""The signatures of placed arguments (`place_with`), made once per object: `id -> (weak
-reference, signature)`, dropped with the object (a plain dict by `id` is read in a tenth of the
-time of a `WeakKeyDictionary`, which makes a weak reference at every lookup)."""
+class ByObject:
+    """A cache keyed by an object's identity, each entry dropped with its object: a plain dict
+    by `id` with a weak reference beside each value (read in a tenth of the time of a
+    `WeakKeyDictionary`, which makes a weak reference at every lookup). Objects that take no
+    weak reference are not kept."""
+
+    def __init__(self):
+        self._entries: dict = {}
+
+    def get(self, obj, default=None):
+        found = self._entries.get(id(obj))
+        return found[1] if found is not None and found[0]() is obj else default
+
+    def put(self, obj, value):
+        """Keep `value` for `obj`; returns `value`."""
+        key, entries = id(obj), self._entries
+        try:
+            ref = weakref.ref(obj, lambda _: entries.pop(key, None))
+        except TypeError:
+            return value
+        entries[key] = (ref, value)
+        return value
+
+
+_HELD = ByObject()
+"""The signatures of placed arguments (`place_with`), made once per object."""
+_NONE = object()
 
 
 def _held_signature(arg):
-    found = _HELD.get(id(arg))
-    if found is not None and found[0]() is arg:
-        return found[1]
-    signature = _signature(arg)
-    key = id(arg)
-    try:
-        ref = weakref.ref(arg, lambda _: _HELD.pop(key, None))
-    except TypeError:
-        return signature
-    _HELD[key] = (ref, signature)
-    return signature
+    found = _HELD.get(arg, _NONE)
+    return _HELD.put(arg, _signature(arg)) if found is _NONE else found
 
 
 @functools.cache

@@ -15,14 +15,13 @@ A real robot's joint angles `q` map onto the paper's DH angles by `theta_dh = si
 from __future__ import annotations
 
 import dataclasses
-import weakref
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
 from . import _checks
-from ._programs import place_with
+from ._programs import ByObject, place_with
 
 __all__ = ["IIWA7", "IIWA14", "PAPER_ARM", "Robot"]
 
@@ -166,10 +165,8 @@ def _rebuilt(name: str, leaves) -> Robot:
 jax.tree_util.register_pytree_with_keys(Robot, _leaves_with_keys, _rebuilt, _leaves)
 
 
-_PLACED: dict = {}
-"""`id(robot) -> (weak reference, x64, placed robot)`, dropped with the robot (a plain dict by
-`id`: a `WeakKeyDictionary` makes a weak reference at every lookup)."""
-_read_config = jax.config.read
+_PLACED = ByObject()
+"""`robot -> (x64, placed robot)`."""
 
 
 def placed(robot: Robot) -> Robot:
@@ -177,16 +174,15 @@ def placed(robot: Robot) -> Robot:
     made once per robot: a compiled call otherwise copies the eleven NumPy leaves to the device
     at every call (about 40 µs of a one-pose `fk`). Only for a robot of the constructor's
     read-only NumPy leaves (a robot of JAX arrays is passed as it is)."""
-    x64 = _read_config("jax_enable_x64")
-    hit = _PLACED.get(id(robot))
-    if hit is not None and hit[1] == x64 and hit[0]() is robot:
-        return hit[2]
+    x64 = jax.config.read("jax_enable_x64")
+    hit = _PLACED.get(robot)
+    if hit is not None and hit[0] == x64:
+        return hit[1]
     leaves = [getattr(robot, f) for f in ARRAY_FIELDS]
     if not all(isinstance(x, np.ndarray) and not x.flags.writeable for x in leaves):
         return robot
     on_device = _rebuilt(robot.name, [jax.device_put(x) for x in leaves])
-    key = id(robot)
-    _PLACED[key] = (weakref.ref(robot, lambda _: _PLACED.pop(key, None)), x64, on_device)
+    _PLACED.put(robot, (x64, on_device))
     return on_device
 
 
