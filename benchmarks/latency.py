@@ -28,7 +28,9 @@ first calls of every pair and the median of the processes' steady medians. Each 
 goal beside it (new machine s / second process s / steady).
 
 Kernels: for each public program, one pose, float64, the compiled XLA program of
-`jax.jit(lambda ...: public_call(...)).lower(...).compile().as_text()`, counted by this rule:
+`jax.jit(lambda ...: public_call(...)).lower(...).compile(options).as_text()`, with the XLA
+options the library compiles its own one-pose programs with (`_programs.SMALL_OPTIONS`), so
+that the program is the one a user's call runs; counted by this rule:
 walk the computations the program runs, from ENTRY through the bodies and conditions of
 `while` loops, the branches of `conditional` and the computations of `call` (not the bodies of
 fusions, nor the scalar computations applied by reduce, sort, scatter, ...); there, every
@@ -359,10 +361,12 @@ def programs(jax, np, ck) -> dict:
 def measure_kernels() -> list[dict]:
     """`count_kernels` of each of `programs`, with its compile time."""
     jax, np, ck = _setup()
+    from cobot_ik import _programs
+
     rows = []
     for name, (fn, args) in programs(jax, np, ck).items():
         start = time.perf_counter()
-        hlo = jax.jit(fn).lower(*args).compile().as_text()
+        hlo = jax.jit(fn).lower(*args).compile(_programs.SMALL_OPTIONS).as_text()
         rows.append({"program": name, **count_kernels(hlo)})
         rows[-1]["compile_s"] = time.perf_counter() - start
         print(f"  {name}: {rows[-1]['fusion']} fusions, {rows[-1]['other']} other", flush=True)

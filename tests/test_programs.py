@@ -197,13 +197,38 @@ def test_an_unwritable_folder_warns_once_and_compiles(tmp_path, monkeypatch, q):
 
 
 def test_off_keeps_nothing(tmp_path, monkeypatch, q):
+    """Off, no entry is read or written: a program is compiled for this process alone (once,
+    as a kept one is, with the same bits)."""
     monkeypatch.setenv(_program_files.ENV, "0")
     assert _program_files.root() is None and _program_files.folder() is None
+
+    def touched(*args):
+        raise AssertionError("the cache folder was used while the cache is off")
+
+    monkeypatch.setattr(_program_files, "load", touched)
+    monkeypatch.setattr(_program_files, "write_later", touched)
     program, counted = fresh(kinematics._fk)
-    program(ck.IIWA14, q)
-    assert counted.lowered == 0 and counted.called == 1
+    T = [np.asarray(program(ck.IIWA14, q)) for _ in range(2)]
+    assert counted.lowered == 1 and counted.called == 0
+    np.testing.assert_array_equal(T[0], T[1])
+    np.testing.assert_array_equal(T[0], np.asarray(kinematics._fk.jitted(ck.IIWA14, q)))
     monkeypatch.setenv(_program_files.ENV, str(tmp_path))
     assert _program_files.root() == tmp_path
+
+
+def test_an_option_this_jaxlib_does_not_know_is_left_out(cache, monkeypatch):
+    """A small program's XLA options (`_programs.SMALL_OPTIONS`) that the installed jaxlib
+    does not know (an older or newer one) are left out: the program compiles, and runs."""
+    unknown = "xla_cpu_an_option_no_jaxlib_has"
+    monkeypatch.setattr(_programs, "SMALL_OPTIONS", {**_programs.SMALL_OPTIONS, unknown: True})
+    monkeypatch.setattr(_programs, "_UNSUPPORTED", set())
+    program, counted = fresh(kinematics._fk)
+    with pytest.raises(Exception, match=unknown):  # (the option is unknown indeed)
+        kinematics._fk.jitted.lower(ck.IIWA14, Q).compile(compiler_options={unknown: True})
+    T = program(ck.IIWA14, Q + 0.125)  # (one configuration: a small program)
+    assert counted.lowered == 1
+    expected = np.asarray(kinematics._fk.jitted(ck.IIWA14, Q + 0.125))
+    np.testing.assert_allclose(np.asarray(T), expected, rtol=0, atol=1e-15)
 
 
 def test_a_users_function_is_never_written(cache, q):

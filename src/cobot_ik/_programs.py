@@ -17,8 +17,11 @@ JAX's own persistent cache would still trace and lower it (~3 s), and would have
 switched on in JAX's global configuration, which a library must not do behind its user's back.
 Nothing of JAX's configuration is changed here.
 
+A small program (one pose, one configuration, one path: `SMALL`) is compiled with XLA's
+`SMALL_OPTIONS`, which halve the compile time of some and leave the time of a call as it is.
+
 An entry is used only when everything that shapes the program is the same: the function, its
-static arguments, the arguments' tree, shapes, dtypes and weak types, the precision
+static arguments, XLA's options, the arguments' tree, shapes, dtypes and weak types, the precision
 (`jax_enable_x64`) and other traced JAX options, `XLA_FLAGS`, the device, the cobot-ik source
 (a hash of its files), the JAX and jaxlib versions and the CPU's model and features. A static
 argument that is not the library's own (a user's function as objective, a user's path class)
@@ -30,7 +33,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import hashlib
-import os
 import threading
 import weakref
 from collections.abc import Callable
@@ -41,10 +43,11 @@ import numpy as np
 
 from . import _program_files as files
 
-_environ_get = os.environ.get
 _read_config = jax.config.read
 
 __all__ = [
+    "SMALL",
+    "SMALL_OPTIONS",
     "ByObject",
     "Program",
     "Unkeyable",
@@ -136,6 +139,18 @@ def stable(x) -> str:
 
 
 _ARRAY = type(jax.numpy.zeros(()))
+
+SMALL = 16
+"""A program is a small one (one pose, one configuration, one path) where each array argument
+other than a placed one (`place_with`: a robot) holds at most this many values."""
+SMALL_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+"""XLA's options of small programs on the CPU: the older loop emitters instead of the MLIR
+fusion emitters. Measured side by side on iiwa 14, float64, one pose (2 cores): the same time
+a call (`fk` 18 µs, `ik` 37 µs, `solve` 510 µs, `track` of 301 steps 10.3 ms, each within
+2%) for 25-50% less compile time (`fk` 1.3 -> 0.8 s, `ik` 1.4 -> 0.8 s, `solve` 18.5 ->
+11.4 s, `track` 6.6 -> 5.1 s). For batches they are slower: `ik` of 256 poses by 19%, of 1,024
+by 59%; `solve` of 16 poses by 32%. Results move in the last bits (`fk`, `solve`: 2.2e-16)."""
+_UNSUPPORTED: set = set()  # (options this jaxlib does not know: compiled without them)
 
 
 def _leaf_signature(x):
@@ -286,9 +301,6 @@ class Program:
         in progress that does not stage them: the primal values of `jax.grad` or `jax.jvp`
         outside `jit`, a primitive's evaluation. The answer is then concrete, as that of the
         jitted function would be. Where an argument is a tracer it is the `jax.jit` call."""
-        off = _environ_get(files.ENV)
-        if off is not None and off.strip().lower() in files.OFF:
-            return self.jitted(*args)
         x64 = _read_config("jax_enable_x64")
         statics = self.static_argnums
         dynamic, memo = [], []
@@ -322,38 +334,42 @@ class Program:
 
     def _find(self, memo, args):
         """The compiled program for `memo` (None: compile through `jax.jit`), loaded from the
-        cache or compiled and written to it."""
+        cache or compiled and written to it; with the cache off, compiled for this process."""
         with self._lock:
             if memo in self._programs:
                 return self._programs[memo]
             compiled = None
-            # (Several processes of one JAX program, `jax.distributed`: a program is compiled
-            # for this process's device of the global device list; not kept.)
-            where = files.folder() if jax.process_count() == 1 else None
+            options = _options(args, self.static_argnums)
             try:
-                key = self._key(memo) if where is not None else None
+                # (Several processes of one JAX program, `jax.distributed`: a program is
+                # compiled for this process's device of the global device list; not kept.)
+                key = self._key(memo, options) if jax.process_count() == 1 else None
             except Unkeyable:
                 key = None
-            if key is not None:
+            where = files.folder() if key is not None else None
+            if where is not None:
                 path = files.entry_path(where, self.name, key)
                 compiled = files.load(path, key)
                 if compiled is not None:
                     compiled = _Loaded(compiled, self, memo, args, path, key)
                 else:
                     compiled = self._compile(args, path, key)
+            elif key is not None:
+                compiled = self._compile(args)
             self._programs[memo] = compiled
             return compiled
 
-    def _compile(self, args, path: Path, key: str):
+    def _compile(self, args, path: Path | None = None, key: str = ""):
         """Compile for `args` and write the program to `path` (from a background thread)."""
-        compiled = self.jitted.lower(*args).compile()
-        files.write_later(path, key, compiled)
+        compiled = _compiled(self.jitted.lower(*args), _options(args, self.static_argnums))
+        if path is not None:
+            files.write_later(path, key, compiled)
         return compiled
 
-    def _key(self, memo) -> str:
+    def _key(self, memo, options: dict) -> str:
         """`memo` (the arguments' signatures and the static arguments) as a description that
         holds across processes, with everything else that shapes the program."""
-        parts = [self.name]
+        parts = [self.name, f"options {stable(options)}"]
         for i, item in enumerate(memo[:-1]):
             if i in self.static_argnums:
                 parts.append(f"static {stable(item)}")
@@ -366,6 +382,30 @@ class Program:
             else:
                 parts.append(_describe(item))
         return "\n".join([*parts, files.environment(), files.versions(), files.cpu()])
+
+
+def _options(args, static_argnums) -> dict:
+    """XLA's options for a program of `args`: `SMALL_OPTIONS` for a small one on the CPU."""
+    if next(iter(_default_sharding().device_set)).platform != "cpu":
+        return {}
+    for i, arg in enumerate(args):
+        if i in static_argnums or type(arg) in _PLACERS:
+            continue
+        if any(np.size(x) > SMALL for x in jax.tree.leaves(arg)):
+            return {}
+    return {k: v for k, v in SMALL_OPTIONS.items() if k not in _UNSUPPORTED}
+
+
+def _compiled(lowered, options: dict):
+    """`lowered.compile(options)`; an option this jaxlib does not know is dropped (once)."""
+    try:
+        return lowered.compile(compiler_options=options or None)
+    except Exception as err:
+        unknown = [k for k in options if "No such compile option" in str(err) and k in str(err)]
+        if not unknown:
+            raise
+        _UNSUPPORTED.update(unknown)
+        return _compiled(lowered, {k: v for k, v in options.items() if k not in unknown})
 
 
 def _describe(signature) -> str:

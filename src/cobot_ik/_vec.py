@@ -8,6 +8,9 @@ input, so values and gradients stay finite at the singular point.
 
 from __future__ import annotations
 
+import contextvars
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -224,7 +227,8 @@ def pose_matrix(frame: Frame, p: Vec) -> jax.Array:
 
 _MATERIALIZE_MIN = 8
 """Below this many elements per array the conditional costs more than the recomputation (in a
-program without derivatives; see `materialize`)."""
+program without derivatives; see `materialize`), except under `staged_at_every_size`."""
+_EVERY_SIZE = contextvars.ContextVar("cobot_ik_staged_at_every_size", default=False)
 
 
 def _keep(leaves) -> jax.Array:
@@ -285,7 +289,31 @@ def materialize(tree):
     with respect to the robot, one path of 51 steps (2 cores): 56 s to compile and 105 ms a
     call before, 14 s and 7.5 ms with the tangents stored.
     """
-    return _materialize(tree)
+    return _materialize_every_size(tree) if _EVERY_SIZE.get() else _materialize(tree)
+
+
+def staged_at_every_size(fn):
+    """`fn` traced with `materialize` storing arrays of every size, one pose's scalars too.
+
+    For the search's programs (`solve`, `optimize_swivel`, `feasible_swivel`): of one pose,
+    their stages are arrays of one value, which `materialize` would pass through, and each
+    output of a stage then recomputed the chain before it. With the stages stored, the
+    one-pose float64 `solve` (iiwa 14) has 33,000 instructions in its fused kernels instead
+    of 56,800 and compiles in 40% less time, for the same time a call (measured side by side,
+    both with `_programs.SMALL_OPTIONS`: compile 19.5 -> 11.8 s, a call 649 -> 631 µs).
+    Batches are unchanged: their arrays are stored at any size. The tracker's steps are not
+    staged so: a conditional in every step of its loop costs more than it saves.
+    """
+
+    @functools.wraps(fn)
+    def staged(*args, **kwargs):
+        token = _EVERY_SIZE.set(True)
+        try:
+            return fn(*args, **kwargs)
+        finally:
+            _EVERY_SIZE.reset(token)
+
+    return staged
 
 
 @jax.custom_jvp
@@ -305,6 +333,14 @@ def _materialize_jvp(primals, tangents):
         for i, t in zip(live, stored, strict=True):
             leaves[i] = t
     return _materialize_always(tree), jax.tree.unflatten(treedef, leaves)
+
+
+@jax.custom_jvp
+def _materialize_every_size(tree):
+    return _materialize_any_size(tree)
+
+
+_materialize_every_size.defjvp(_materialize_jvp)
 
 
 @jax.custom_jvp

@@ -338,6 +338,7 @@ def intervals(a: Arcs, r: Runs) -> SwivelIntervals:
 
 
 @program
+@v.staged_at_every_size
 def _feasible(robot: Robot, T: jax.Array, branch: jax.Array) -> SwivelIntervals:
     robot = robot.astype(T.dtype)
     k = coefficients(robot, T)

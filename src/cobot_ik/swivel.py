@@ -37,6 +37,7 @@ from ._math import tolerances
 from ._objective_args import join_objective, per_pose_numbers, split_objective
 from ._programs import program
 from ._srs import PI, wrap
+from ._vec import staged_at_every_size
 from .analytic import ik_one_branch
 from .closed_form import coefficients
 from .feasible import arc_states, arcs, reached, widest_run
@@ -229,6 +230,7 @@ class _Widest(NamedTuple):
 
 
 @program(static_argnums=(3, 4, 5, 6))
+@staged_at_every_size
 def _solve_jit(robot, T, dynamic, key, grid, restarts, steps) -> tuple[Solution, _Interval]:
     robot, T, dynamic = _unfolded(robot.astype(T.dtype), T, dynamic)
 
@@ -243,6 +245,7 @@ def _solve_jit(robot, T, dynamic, key, grid, restarts, steps) -> tuple[Solution,
 
 
 @program
+@staged_at_every_size
 def _any_jit(robot, T, _=()) -> tuple[Solution, _Widest]:
     """The middle of the widest feasible interval over the eight branches (the third argument:
     the objective's numbers, none)."""
@@ -326,6 +329,7 @@ def solve(
 
 
 @program(static_argnums=(4, 5, 6, 7))
+@staged_at_every_size
 def _optimize_jit(robot, T, dynamic, branch, key, grid, restarts, steps):
     robot, T, dynamic, branch = _unfolded(robot.astype(T.dtype), T, dynamic, branch)
 
@@ -386,6 +390,7 @@ def optimize_swivel(
 
 
 @program(static_argnums=(3, 5))
+@staged_at_every_size
 def _grid(robot, T, branch, n, dynamic, key):
     objective = join_objective(dynamic, key)
     per_pose = per_pose_numbers(objective, T.shape[:-2])
