@@ -510,9 +510,11 @@ def markdown(report: dict) -> str:
     if report.get("kernels"):
         parts += [
             "",
-            "Kernels of the compiled one-pose programs (`jax.jit(...).lower(...).compile()`,"
-            " XLA CPU): the `fusion` instructions and the other non-free ones of ENTRY and of"
-            " the loop and conditional bodies, each counted once (the rule in `latency.py`).",
+            "Kernels of the compiled one-pose programs (`jax.jit(...).lower(...)"
+            ".compile(_programs.SMALL_OPTIONS)`, XLA CPU, the options of the library's own"
+            " one-pose programs): the `fusion` instructions and the other non-free ones of"
+            " ENTRY and of the loop and conditional bodies, each counted once (the rule in"
+            " `latency.py`).",
             "",
             kernels_table(report["kernels"]),
         ]
