@@ -360,7 +360,8 @@ class Program:
             return compiled
 
     def _compile(self, args, path: Path | None = None, key: str = ""):
-        """Compile for `args` and write the program to `path` (from a background thread)."""
+        """Compile for `args`; with a `path`, write the program there (from a background
+        thread)."""
         compiled = _compiled(self.jitted.lower(*args), _options(args, self.static_argnums))
         if path is not None:
             files.write_later(path, key, compiled)
@@ -393,11 +394,13 @@ def _options(args, static_argnums) -> dict:
             continue
         if any(np.size(x) > SMALL for x in jax.tree.leaves(arg)):
             return {}
-    return {k: v for k, v in SMALL_OPTIONS.items() if k not in _UNSUPPORTED}
+    return dict(SMALL_OPTIONS)
 
 
 def _compiled(lowered, options: dict):
-    """`lowered.compile(options)`; an option this jaxlib does not know is dropped (once)."""
+    """`lowered.compile(options)`; an option this jaxlib does not know is dropped (found once a
+    process; the cache key keeps the options asked for, the same in every process)."""
+    options = {k: v for k, v in options.items() if k not in _UNSUPPORTED}
     try:
         return lowered.compile(compiler_options=options or None)
     except Exception as err:
