@@ -13,16 +13,34 @@ jax.config.update("jax_enable_x64", True)
 import pytest  # noqa: E402
 
 import cobot_ik as ck  # noqa: E402
-from cobot_ik import _batch  # noqa: E402
+from cobot_ik import _batch, _program_files  # noqa: E402
 
 from helpers import make_random_robot  # noqa: E402
 
 ROBOTS = {"paper": ck.PAPER_ARM, "iiwa14": ck.IIWA14, "random": make_random_robot()}
 
 
-CACHE_BYTES = 4 << 30
+CACHE_BYTES = 1 << 30
 """The compilation cache's bound (JAX evicts the least recently used entries above it; a run
-of the suite writes some 300 MB)."""
+of the suite writes some 100 MB)."""
+MIN_COMPILE_SECONDS = 0.2
+"""Programs that compile faster than this are not written to JAX's cache."""
+
+
+def _xla_cache_folder(config) -> Path | None:
+    """`tests-xla` in cobot-ik's cache folder, else (that cache off, or the folder not
+    writable) pytest's `.pytest_cache/d/xla-cache`; None with neither."""
+    base = _program_files.root()
+    if base is not None:
+        try:
+            folder = base / "tests-xla"
+            folder.mkdir(parents=True, exist_ok=True)
+            if os.access(folder, os.W_OK):
+                return folder
+        except OSError:
+            pass
+    cache = getattr(config, "cache", None)  # None with -p no:cacheprovider
+    return None if cache is None else Path(cache.mkdir("xla-cache"))
 
 
 def pytest_addoption(parser):
@@ -106,19 +124,23 @@ def pytest_terminal_summary(terminalreporter, config):
 def pytest_configure(config):
     """One persistent compilation cache (JAX's) for every process of the run: the xdist workers,
     the CLI's subprocesses and the notebooks' kernels. Most of the suite's time is XLA
-    compiling, and the same programs are compiled by both workers, by the subprocesses, and
-    again after `_bounded_code_mappings` drops the compiled programs: each is now compiled
-    once a run.
+    compiling, and the same programs are compiled by both workers, by the subprocesses, by the
+    tests' own `jax.jit` and `jax.grad` (which cobot-ik does not keep), and again after
+    `_bounded_code_mappings` drops the compiled programs: each is now compiled once a machine.
 
-    It is pytest's cache folder `.pytest_cache/d/xla-cache` (entries are keyed by the program,
-    so a change of the code only adds entries), bounded to `CACHE_BYTES`: with a bound, JAX
-    locks the folder (`filelock`), so that no process reads an entry another is still writing.
-    A `JAX_COMPILATION_CACHE_DIR` set in the environment is used instead, as it is set."""
-    cache = getattr(config, "cache", None)  # None with -p no:cacheprovider
-    if "JAX_COMPILATION_CACHE_DIR" not in os.environ and cache is not None:
-        os.environ["JAX_COMPILATION_CACHE_DIR"] = str(cache.mkdir("xla-cache"))
-        os.environ["JAX_COMPILATION_CACHE_MAX_SIZE"] = str(CACHE_BYTES)
-        os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = "0.5"
+    It is the folder `tests-xla` in cobot-ik's cache folder (`COBOT_IK_CACHE`, else the user's
+    cache folder), so that a second clone on the same machine finds the programs of the first,
+    as cobot-ik's own programs are found; with that cache off, pytest's cache folder
+    `.pytest_cache/d/xla-cache`. Entries are keyed by the program (a change of the code only
+    adds entries), bounded to `CACHE_BYTES`: with a bound, JAX locks the folder (`filelock`),
+    so that no process reads an entry another is still writing. A `JAX_COMPILATION_CACHE_DIR`
+    set in the environment is used instead, as it is set."""
+    if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+        folder = _xla_cache_folder(config)
+        if folder is not None:
+            os.environ["JAX_COMPILATION_CACHE_DIR"] = str(folder)
+            os.environ["JAX_COMPILATION_CACHE_MAX_SIZE"] = str(CACHE_BYTES)
+            os.environ["JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS"] = str(MIN_COMPILE_SECONDS)
     report = config.getoption("compile_report")
     if report:
         jax.monitoring.register_event_duration_secs_listener(_record_compile)
