@@ -162,6 +162,9 @@ def _bad_inputs(d: Path) -> None:
     (d / "speeds.json").write_text(
         '{"d1": 0.3, "d3": 0.4, "d5": 0.4, "d7": 0.1, "qd_max": [1, 1, 1, 1, 1, 1, 0]}'
     )
+    (d / "accelerations.toml").write_text(
+        "d1 = 0.3\nd3 = 0.4\nd5 = 0.4\nd7 = 0.1\nqdd_max = [1, 1, 1, 1, inf, 1, -1]\n"
+    )
     (d / "no_t.csv").write_text("x,y,z,phi,theta,psi\n0.5,0,0.5,0,1,0\n0.5,0,0.6,0,1,0\n")
     (d / "times.csv").write_text(
         "t,x,y,z,phi,theta,psi\n0,0.5,0,0.5,0,1,0\n1,0.5,0,0.6,0,1,0\n1,0.5,0,0.7,0,1,0\n"
@@ -236,6 +239,8 @@ BAD_IN_PROCESS = [
     ("npz-one-array", ["track", "one_array.npz", "-o", "p.npz"], 1, "not an .npz archive"),
     ("robot-speeds", ["solve", "poses.npy", "--robot", "speeds.json", "-o", "p.npy"], 1,
      "qd_max must be 7 positive numbers (rad/s; inf for no limit), got [1, 1, 1, 1, 1, 1, 0]"),
+    ("robot-accelerations", ["solve", "poses.npy", "--robot", "accelerations.toml",
+     "-o", "p.npy"], 1, "qdd_max must be 7 positive numbers (rad/s²; inf for no limit)"),
     ("no-output", ["solve", "poses.npy"], 2, "-o/--out"),
     ("robot-not-srs", ["solve", "poses.npy", "--robot", "offset.urdf", "-o", "p.npy"], 1,
      "joints 3 and 4 (joint_3, joint_4) are 0.001 m apart"),

@@ -1,13 +1,19 @@
 """The Robot pytree, its validation, and the presets' joint conventions."""
 
+import json
+import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import cobot_ik as ck
+from cobot_ik import _robot_file
+from cobot_ik._io import InputError
+from cobot_ik.robot import ARRAY_FIELDS
 
-from helpers import random_q
+from helpers import make_random_robot, random_q, random_transform
 
 
 def standard_dh_fk(q, d, alpha) -> np.ndarray:
@@ -68,6 +74,28 @@ def test_paper_arm_is_table_1():
     np.testing.assert_array_equal(r.qd_max, np.full(7, np.inf))  # (no velocity limits)
 
 
+def test_acceleration_limits_default_to_none_and_the_presets_have_none():
+    # (KUKA publishes no joint acceleration limits for the LBR iiwa)
+    for robot in (ck.Robot(d1=0.3, d3=0.4, d5=0.4, d7=0.1), ck.PAPER_ARM, ck.IIWA7, ck.IIWA14):
+        assert np.asarray(robot.qdd_max).dtype == np.float64
+        np.testing.assert_array_equal(robot.qdd_max, np.full(7, np.inf))
+
+
+def test_acceleration_limits_may_be_inf_and_survive_conversions():
+    limits = np.array([10.0, np.inf, 5.0, 7.5, np.inf, 20.0, 1e-3])
+    r = ck.IIWA14.replace(qdd_max=limits)
+    np.testing.assert_array_equal(r.qdd_max, limits)
+    assert not r.qdd_max.flags.writeable
+    for field in ARRAY_FIELDS:  # (the other fields are the preset's)
+        if field != "qdd_max":
+            np.testing.assert_array_equal(getattr(r, field), getattr(ck.IIWA14, field))
+    for dtype in (jnp.float32, jnp.float64):
+        np.testing.assert_array_equal(r.astype(dtype).qdd_max, limits.astype(dtype))
+    robots = r.replace(qdd_max=np.full((3, 7), 2.0))  # (a batch of robots)
+    assert robots.qdd_max.shape == (3, 7)
+    np.testing.assert_array_equal(robots.replace(qdd_max=np.inf * np.ones(7)).qdd_max, np.inf)
+
+
 def test_velocity_limits_may_be_inf_and_survive_conversions():
     r = ck.PAPER_ARM.replace(qd_max=np.array([1.0, 2.0, np.inf, 3.0, np.inf, 4.0, 5.0]))
     assert np.isinf(r.qd_max[2]) and float(r.qd_max[0]) == 1.0
@@ -99,6 +127,13 @@ def test_presets_keep_float64_precision():
         ({"qd_max": np.full(7, -1.0)}, "qd_max"),
         ({"qd_max": np.full(7, np.nan)}, "qd_max"),
         ({"qd_max": np.ones(6)}, "qd_max"),
+        ({"qdd_max": np.zeros(7)}, "qdd_max"),
+        ({"qdd_max": np.array([1.0, 1.0, 1.0, -1.0, 1.0, 1.0, 1.0])}, "qdd_max"),
+        ({"qdd_max": np.full(7, -np.inf)}, "qdd_max"),
+        ({"qdd_max": np.array([1.0, 1.0, np.nan, 1.0, 1.0, 1.0, 1.0])}, "qdd_max"),
+        ({"qdd_max": np.ones(6)}, "qdd_max"),
+        ({"qdd_max": 1.0}, "qdd_max"),
+        ({"qdd_max": np.ones((7, 1))}, "qdd_max"),
     ],
 )
 def test_bad_robot_raises_naming_the_field(changes, field):
@@ -125,7 +160,9 @@ def test_a_robots_numbers_are_its_own_and_read_only():
 
 def test_robot_is_a_pytree_and_batches():
     leaves, treedef = jax.tree.flatten(ck.IIWA14)
-    assert len(leaves) == 11
+    assert len(leaves) == 12
+    keys = [path[0].name for path, _ in jax.tree_util.tree_flatten_with_path(ck.IIWA14)[0]]
+    assert keys == list(ARRAY_FIELDS) and keys[-2:] == ["qd_max", "qdd_max"]
     rebuilt = jax.tree.unflatten(treedef, leaves)
     assert rebuilt.name == "iiwa14"
     # A batch of three robots of different lengths, vmapped through fk.
@@ -209,3 +246,82 @@ def test_gradients_with_respect_to_the_robot_match_finite_differences():
     shifted = [robot.replace(qd_max=robot.qd_max + s * h * np.eye(7)[6]) for s in (1, -1)]
     fd = (float(track_value(shifted[0])) - float(track_value(shifted[1]))) / (2 * h)
     assert float(g[6]) < 0 and float(g[6]) == pytest.approx(fd, rel=1e-5)
+
+
+# --- robot files --------------------------------------------------------------------------------
+
+
+def _toml(value) -> str:
+    if np.ndim(value) == 0:
+        x = float(value)
+        return ("inf" if x > 0 else "-inf") if math.isinf(x) else repr(x)
+    return "[" + ", ".join(_toml(v) for v in value) + "]"
+
+
+def _robot_file_text(robot: ck.Robot, kind: str) -> str:
+    """Every field of `robot` as a TOML or JSON robot file (inf: TOML's inf, JSON's Infinity as
+    Python's json writes it)."""
+    fields = {f: np.asarray(getattr(robot, f)).tolist() for f in ARRAY_FIELDS}
+    if kind == "json":
+        return json.dumps({"name": robot.name, **fields})
+    return f"name = {json.dumps(robot.name)}\n" + "".join(
+        f"{k} = {_toml(np.asarray(v))}\n" for k, v in fields.items()
+    )
+
+
+def _random_limited_robots():
+    rng = np.random.default_rng(8)
+    for seed in range(3):
+        limits = rng.uniform(0.5, 3.0, 7)
+        yield make_random_robot(seed).replace(
+            base=random_transform(rng, 1.0),
+            q_min=-limits,
+            q_max=limits,
+            qd_max=np.where(rng.random(7) < 0.3, np.inf, rng.uniform(0.5, 3.0, 7)),
+            qdd_max=np.where(rng.random(7) < 0.3, np.inf, rng.uniform(1.0, 30.0, 7)),
+            name=f"arm{seed}",
+        )
+    yield ck.IIWA14.replace(qdd_max=np.full(7, np.inf))
+
+
+@pytest.mark.parametrize("kind", ["toml", "json"])
+def test_robot_files_round_trip_with_acceleration_limits(kind, tmp_path):
+    """A robot written as a TOML or JSON file with every field reads back bit for bit, its
+    velocity and acceleration limits (inf among them) included; without qdd_max: inf."""
+    for i, robot in enumerate(_random_limited_robots()):
+        path = tmp_path / f"robot{i}.{kind}"
+        path.write_text(_robot_file_text(robot, kind))
+        back = _robot_file.load_robot(str(path))
+        assert back.name == robot.name
+        for field in ARRAY_FIELDS:
+            np.testing.assert_array_equal(getattr(back, field), getattr(robot, field), field)
+        if kind == "toml":
+            lines = path.read_text().splitlines()
+            path.write_text("\n".join(x for x in lines if not x.startswith("qdd_max")))
+            np.testing.assert_array_equal(_robot_file.load_robot(str(path)).qdd_max, np.inf)
+
+
+@pytest.mark.parametrize(
+    "value",
+    ["[1, 1, 1, 1, 1, 1, 0]", "[1, 1, 1, -2, 1, 1, 1]", "[1, 1, nan, 1, 1, 1, 1]",
+     "[1, 1, 1, 1, 1, 1]", "5.0", '[1, 1, 1, 1, 1, 1, "1"]', "[1, 1, 1, 1, 1, 1, true]"],
+)  # fmt: skip
+def test_a_robot_files_bad_acceleration_limits_are_refused_naming_them(value, tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(f"d1 = 0.3\nd3 = 0.4\nd5 = 0.4\nd7 = 0.1\nqdd_max = {value}\n")
+    with pytest.raises(InputError, match="qdd_max must be 7 positive numbers") as err:
+        _robot_file.load_robot(str(path))
+    assert "rad/s²" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_robots_of_urdf_and_mjcf_files_have_no_acceleration_limits():
+    """URDF and MJCF carry no joint acceleration limits: a robot read from either has none,
+    whatever the written robot had."""
+    pytest.importorskip("yourdfpy")
+    pytest.importorskip("mujoco")
+    robot = ck.IIWA14.replace(qdd_max=np.full(7, 4.0))
+    from_urdf = ck.Robot.from_urdf(ck.descriptions.to_urdf(robot))
+    np.testing.assert_array_equal(from_urdf.qd_max, robot.qd_max)
+    np.testing.assert_array_equal(from_urdf.qdd_max, np.inf)
+    from_mjcf = ck.Robot.from_mjcf(ck.descriptions.to_mjcf(robot))
+    np.testing.assert_array_equal(from_mjcf.qdd_max, np.inf)

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ._io import InputError
-from .robot import ARRAY_FIELDS, FIELD_SHAPES, PRESETS, Robot
+from .robot import ARRAY_FIELDS, FIELD_SHAPES, LIMIT_UNITS, PRESETS, Robot
 
 ROBOT_KEYS = ("name", *ARRAY_FIELDS)
 
@@ -24,8 +24,8 @@ def load_robot(spec: str, tip: str | None = None, tolerance: float | None = None
     (`Robot.from_urdf` / `from_mjcf` with `tip` the tip link, site or body and `tolerance`), or
     a robot read from a .toml or .json file of the `Robot` fields: d1, d3, d5, d7 (m,
     required), q_min, q_max, sign, offset (7 numbers each, rad), base, tool (4 x 4), qd_max
-    (7 positive numbers, rad/s; TOML's `inf` for a joint without a limit, the only key that
-    takes it; omitted: no limits), name."""
+    and qdd_max (7 positive numbers each, rad/s and rad/s²; TOML's `inf` for a joint without a
+    limit, the only keys that take it; omitted: no limits), name."""
     p = Path(spec)
     kind = description_kind(p)
     if kind is not None:
@@ -74,8 +74,8 @@ def load_robot(spec: str, tip: str | None = None, tolerance: float | None = None
                 raise InputError(f"robot file {spec}: name must be a string.")
             fields[key] = value
             continue
-        if key == "qd_max":
-            fields[key] = _speeds(value, f"robot file {spec}: {key}")
+        if key in LIMIT_UNITS:
+            fields[key] = _limits(value, LIMIT_UNITS[key], f"robot file {spec}: {key}")
             continue
         shape = FIELD_SHAPES[key]
         fields[key] = _numbers(value, shape, f"robot file {spec}: {key}")
@@ -140,14 +140,15 @@ def _numbers(value, shape: tuple[int, ...], where: str):
     return float(value) if not shape else np.asarray(value, dtype=np.float64)
 
 
-def _speeds(value, where: str) -> np.ndarray:
-    """7 positive numbers (inf allowed: no limit; NaN not), as float64."""
+def _limits(value, unit: str, where: str) -> np.ndarray:
+    """7 positive numbers (inf allowed: no limit; NaN not), as float64; `unit` for the
+    message."""
 
     def ok(x) -> bool:
         return isinstance(x, int | float) and not isinstance(x, bool) and x > 0  # (NaN fails)
 
     if not (isinstance(value, list) and len(value) == 7 and all(map(ok, value))):
         raise InputError(
-            f"{where} must be 7 positive numbers (rad/s; inf for no limit), got {value!r}."
+            f"{where} must be 7 positive numbers ({unit}; inf for no limit), got {value!r}."
         )
     return np.asarray(value, dtype=np.float64)

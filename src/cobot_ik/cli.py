@@ -49,7 +49,8 @@ ROBOT_HELP = (
     "a preset, paper (default), iiwa7 or iiwa14; a URDF (.urdf, or .xml with a <robot> root) or"
     " MJCF (.xml) file of an SRS arm (see --tip); or a .toml/.json file with the fields of"
     " cobot_ik.Robot: d1, d3, d5, d7 (m, required), q_min, q_max (7 numbers each, rad; default"
-    " ±π), sign, offset (7 numbers), base, tool (4x4 lists), qd_max (7 numbers, rad/s), name"
+    " ±π), sign, offset (7 numbers), base, tool (4x4 lists), qd_max (7 numbers, rad/s),"
+    " qdd_max (7 numbers, rad/s²), name"
 )
 
 POSE_FORMATS = """\

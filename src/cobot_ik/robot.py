@@ -37,10 +37,14 @@ FIELD_SHAPES = {
     "base": (4, 4),
     "tool": (4, 4),
     "qd_max": (7,),
+    "qdd_max": (7,),
 }
 """The fields of a `Robot` that are pytree leaves, in their order, and their shapes (without
 batch axes); `name` is static."""
 ARRAY_FIELDS = tuple(FIELD_SHAPES)
+LIMIT_UNITS = {"qd_max": "rad/s", "qdd_max": "rad/s²"}
+"""The fields of per-joint rate limits (each > 0, inf for no limit; robot files take inf for
+them only) and their units."""
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -62,6 +66,9 @@ class Robot:
             without one. Default inf (no limits). The iiwa presets carry the axis speeds of
             KUKA's LBR iiwa specification (see `IIWA14`). Reported by `track` (`speed_ratio`)
             and respected by `optimize_profile`.
+        qdd_max: joint acceleration limits, shape `(7,)`, rad/s², each > 0; `inf` for a joint
+            without one. Default inf (no limits). The presets keep inf: KUKA publishes no joint
+            acceleration limits for the LBR iiwa. Used by `retime`.
         name: a label, static (not a leaf).
 
     The constructor copies NumPy and Python numbers into read-only float64 arrays (a robot's
@@ -85,6 +92,7 @@ class Robot:
     base: jax.Array | np.ndarray = dataclasses.field(default_factory=lambda: np.eye(4))
     tool: jax.Array | np.ndarray = dataclasses.field(default_factory=lambda: np.eye(4))
     qd_max: jax.Array | np.ndarray = dataclasses.field(default_factory=lambda: np.full(7, np.inf))
+    qdd_max: jax.Array | np.ndarray = dataclasses.field(default_factory=lambda: np.full(7, np.inf))
     name: str = dataclasses.field(default="custom", metadata={"static": True})
 
     def __post_init__(self) -> None:
@@ -171,7 +179,7 @@ _PLACED = ByObject()
 
 def placed(robot: Robot) -> Robot:
     """`robot` with its leaves as arrays on the default device, in the precision in force,
-    made once per robot: a compiled call otherwise copies the eleven NumPy leaves to the device
+    made once per robot: a compiled call otherwise copies the twelve NumPy leaves to the device
     at every call (about 40 µs of a one-pose `fk`). Only for a robot of the constructor's
     read-only NumPy leaves (a robot of JAX arrays is passed as it is)."""
     x64 = jax.config.read("jax_enable_x64")
@@ -204,10 +212,11 @@ def _check_field(field: str, value: np.ndarray) -> None:
             f"Robot field {field!r} must have shape (..., {', '.join(map(str, shape))})"
             f" (leading batch axes allowed), got {value.shape}."
         )
-    if field == "qd_max":
+    if field in LIMIT_UNITS:
         if not np.all(value > 0):  # (NaN fails too; inf is no limit)
             raise ValueError(
-                f"Robot field 'qd_max' must be positive (rad/s; inf for no limit), got {value}."
+                f"Robot field {field!r} must be positive ({LIMIT_UNITS[field]}; inf for no"
+                f" limit), got {value}."
             )
         return
     if not np.all(np.isfinite(value)):
@@ -224,7 +233,7 @@ _DEG = np.pi / 180.0
 
 PAPER_ARM = Robot(d1=0.28, d3=0.33, d5=0.32, d7=0.10, name="paper")
 """The arm of the paper (Table 1). The paper gives no joint limits: ±π on every joint, and no
-velocity limits (`qd_max` inf)."""
+velocity or acceleration limits (`qd_max`, `qdd_max` inf)."""
 
 # KUKA LBR iiwa: link lengths d_bs (base to shoulder), d_se (shoulder to elbow), d_ew (elbow to
 # wrist) and d_wf (wrist to flange), and the axis ranges A1..A7 = ±170, ±120, ±170, ±120, ±170,
@@ -237,7 +246,8 @@ velocity limits (`qd_max` inf)."""
 # It equals the paper's chain with base = Rz(π), sign = (1, 1, 1, -1, 1, 1, 1) and
 # offset = (0, π, 0, 0, 0, 0, 0) (checked against that table in tests/test_robot.py).
 # The velocity limits A1..A7, from the axis data of the same specification: iiwa 7 98, 98, 100,
-# 130, 140, 180, 180 deg/s; iiwa 14 85, 85, 100, 75, 130, 135, 135 deg/s.
+# 130, 140, 180, 180 deg/s; iiwa 14 85, 85, 100, 75, 130, 135, 135 deg/s. KUKA publishes no
+# joint acceleration limits for the LBR iiwa: the presets' `qdd_max` is inf (none).
 _IIWA_LIMITS = np.array([170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 175.0]) * _DEG
 _IIWA_MAP = dict(
     q_min=-_IIWA_LIMITS,
@@ -254,13 +264,15 @@ IIWA7 = Robot(
     d1=0.340, d3=0.400, d5=0.400, d7=0.126, qd_max=_IIWA7_SPEEDS, name="iiwa7", **_IIWA_MAP
 )
 """KUKA LBR iiwa 7 R800, in the robot's own joint convention (q = 0: straight up), with the
-data sheet's velocity limits (rad/s)."""
+data sheet's velocity limits (rad/s); no acceleration limits (`qdd_max` inf: KUKA publishes
+none)."""
 
 IIWA14 = Robot(
     d1=0.360, d3=0.420, d5=0.400, d7=0.126, qd_max=_IIWA14_SPEEDS, name="iiwa14", **_IIWA_MAP
 )
 """KUKA LBR iiwa 14 R820, in the robot's own joint convention (q = 0: straight up), with the
-data sheet's velocity limits (rad/s)."""
+data sheet's velocity limits (rad/s); no acceleration limits (`qdd_max` inf: KUKA publishes
+none)."""
 
 PRESETS: dict[str, Robot] = {"paper": PAPER_ARM, "iiwa7": IIWA7, "iiwa14": IIWA14}
 """The preset robots by the names the command line and robot files use (`--robot NAME`)."""
