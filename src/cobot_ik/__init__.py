@@ -24,6 +24,9 @@ from .kinematics import wrist_jacobian as wrist_jacobian
 from .objectives import limit_cost as limit_cost
 from .profiles import SwivelProfile as SwivelProfile
 from .profiles import optimize_profile as optimize_profile
+from .retiming import Retimed as Retimed
+from .retiming import RetimeStatus as RetimeStatus
+from .retiming import retime as retime
 from .robot import IIWA7 as IIWA7
 from .robot import IIWA14 as IIWA14
 from .robot import PAPER_ARM as PAPER_ARM

@@ -1,0 +1,242 @@
+"""TOPP-RA's reachability analysis (Pham & Pham, IEEE T-RO 2018) for joint velocity and
+acceleration box limits, in closed form: the time-optimal path speed on a grid of samples.
+
+On the grid `s_0 < ... < s_N` the unknowns are `x_i = ṡ_i²` and the path acceleration
+`u_i = s̈` on `[s_i, s_{i+1}]`, constant there, so that `x_{i+1} = x_i + 2 Δ_i u_i`
+(`Δ_i = s_{i+1} - s_i`). With `q' = dq/ds` and `q'' = d²q/ds²` of the path,
+`q̇ = q' ṡ` and `q̈ = q'' ṡ² + q' s̈`, and the limits read
+
+    velocity (at each sample):        x_i ≤ qd_max_j² / q'_ij²
+    acceleration (at each sample):    |q'_ij u_i + q''_ij x_i| ≤ qdd_max_j
+    and at the interval's end:        |(q'_(i+1)j + 2 Δ_i q''_(i+1)j) u_i + q''_(i+1)j x_i|
+                                          ≤ qdd_max_j
+
+(the last is toppra's "interpolation" discretisation, its default: the limits hold at both
+ends of each interval; at the last sample the stage's own constraints stand in for it).
+
+Every constraint is a band `|a u + b x - c| ≤ m` in the plane `(u, x)`. At a given `x` each is
+an interval of `u`, and by Helly's theorem in one dimension intervals have a common point
+exactly when every two of them meet; two bands meet at `x` exactly when
+
+    |(c_j a_k - c_k a_j) - (b_j a_k - b_k a_j) x| ≤ m_j |a_k| + m_k |a_j|,
+
+an interval of `x`. So the set of `x` from which some `u` is allowed is an intersection of
+intervals: no linear program. The acceleration bands (c = 0) give an upper bound on `x` per
+stage (`limit_x`), independent of the rest. The controllable set `K_i` (the `x_i` from which
+the end speed can be reached) follows from `K_{i+1}` by the same rule with one more band,
+`K_{i+1}` itself (`lo ≤ x + 2 Δ u ≤ hi`): a backward `lax.scan` (`controllable`). The fastest
+profile is then the greedy forward pass that takes the largest allowed `u` at each stage
+(`greedy`), and the time of an interval is `2 Δ_i / (ṡ_i + ṡ_(i+1))`.
+
+Unbounded limits (inf), a vanishing `q'` and `Δ` of any size give unbounded or empty intervals
+by `where`, never a division by zero or NaN (and finite derivatives); `x` is capped at
+`X_MAX` where nothing bounds it.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+X_MAX = 1e30
+"""The cap on `x = ṡ²` where no limit binds (a path that does not move, or no finite limit)."""
+
+SMALLEST_LIMIT = 1e-9
+"""rad/s²: an acceleration limit of 0 is taken as this (the bands stay finite)."""
+
+# Layout: the grid axis first, then the joints, then one flat batch axis: `dq`, `ddq`
+# `(N + 1, 7, B)`, `delta` `(N, B)` (or `(N, 1)`, shared), limits `(7, B)`; a stage's joint j is
+# then a contiguous `(B,)` vector, and a `lax.scan` step reads its slice without a transpose.
+
+
+def _bands(dq0, ddq0, dq1, ddq1, d, qdd_max):
+    """The 14 acceleration bands `|α u + β x| ≤ 1` (`α ≥ 0`) of the interval from a stage
+    (`dq0`, `ddq0` `(..., 7, B)`) to the next (`dq1`, `ddq1`), `d` `(..., 1, B)` apart:
+    `alpha`, `beta` `(..., 14, B)`. At the last stage the next is itself and `d = 0`."""
+    m = 1 / jnp.maximum(qdd_max, SMALLEST_LIMIT)  # (7, B); 0 where no limit
+    a = jnp.concatenate([dq0, dq1 + 2 * d * ddq1], axis=-2)
+    b = jnp.concatenate([ddq0, ddq1], axis=-2)
+    scale = jnp.concatenate([m, m], axis=-2)
+    scale = jnp.where(a < 0, -scale, scale)
+    return a * scale, b * scale
+
+
+def limit_x(dq, ddq, delta, qd_max, qdd_max) -> jax.Array:
+    """`(N + 1, B)` the largest `x_i` from which some `u_i` meets every acceleration band of
+    the interval `[s_i, s_(i+1)]` and the velocity bound `x_i ≤ (qd_max_j / q'_ij)²`, at most
+    `X_MAX` (0 is always allowed: u = 0).
+
+    Two bands meet at `x` when `|β_j α_k - β_k α_j| x ≤ α_j + α_k`, and a band with `α = 0`
+    alone bounds `|β| x ≤ 1`: the bound is `1 / max(ratios)` over the 91 pairs, the velocity
+    bound `max_j (q'_ij / qd_max_j)²` among them. Computed `CHUNK` stages at a time (a loop),
+    so that the bands of a chunk stay in the cache instead of 28 arrays the size of the path."""
+    n = dq.shape[0]
+    d = jnp.broadcast_to(delta, (n - 1, dq.shape[-1]))
+    last = _limit_rows(dq[-1:], ddq[-1:], dq[-1:], ddq[-1:], jnp.zeros_like(d[:1]), qd_max, qdd_max)
+    if n - 1 <= CHUNK:
+        return jnp.concatenate(
+            [_limit_rows(dq[:-1], ddq[:-1], dq[1:], ddq[1:], d, qd_max, qdd_max), last]
+        )
+
+    def body(i, out):
+        start = jnp.minimum(i * CHUNK, n - 1 - CHUNK)  # (the last chunk shifted back)
+        rows = lambda x: jax.lax.dynamic_slice_in_dim(x, start, CHUNK + 1)  # noqa: E731
+        dq_rows, ddq_rows = rows(dq), rows(ddq)
+        d_rows = jax.lax.dynamic_slice_in_dim(d, start, CHUNK)
+        top = _limit_rows(
+            dq_rows[:-1], ddq_rows[:-1], dq_rows[1:], ddq_rows[1:], d_rows, qd_max, qdd_max
+        )
+        return jax.lax.dynamic_update_slice_in_dim(out, top, start, 0)
+
+    out = jnp.zeros((n, dq.shape[-1]), dq.dtype)
+    out = jax.lax.fori_loop(0, -(-(n - 1) // CHUNK), body, out)
+    return jax.lax.dynamic_update_slice_in_dim(out, last, n - 1, 0)
+
+
+CHUNK = 16
+"""Stages a step of `limit_x`'s loop."""
+
+
+def _limit_rows(dq0, ddq0, dq1, ddq1, d, qd_max, qdd_max):
+    """`limit_x` of the stages `(r, 7, B)` whose next stages are `dq1`, `ddq1`, `d (r, B)`
+    apart."""
+    alpha, beta = _bands(dq0, ddq0, dq1, ddq1, d[:, None], qdd_max)  # (r, 14, B)
+    worst = _pair_bound(alpha, beta)
+    limited = qd_max < jnp.inf
+    ratio = dq0 / jnp.where(limited & (qd_max > 0), qd_max, 1.0)
+    worst = jnp.maximum(worst, jnp.max(jnp.where(limited, ratio * ratio, 0.0), axis=1))
+    stuck = jnp.any((qd_max == 0) & (dq0 != 0), axis=1)  # a zero speed limit, a joint that moves
+    return jnp.where(stuck, 0.0, 1 / worst)
+
+
+@jax.custom_jvp
+def _pair_bound(alpha, beta):
+    """`max(1 / X_MAX, max_k |β_k| where α_k = 0, max_(j<k) |β_j α_k - β_k α_j| / (α_j + α_k))`
+    `(r, B)` over the 14 bands `(r, 14, B)`: one elementwise chain, a fused loop (a stacked
+    `(r, 14, 14, B)` reduction ran 5x slower). Differentiated through the active pair alone:
+    the derivative of the chain compiled for 85 s."""
+    worst = jnp.full(alpha[:, 0].shape, 1 / X_MAX, alpha.dtype)
+    for j in range(alpha.shape[1]):
+        worst = jnp.maximum(worst, jnp.where(alpha[:, j] == 0, jnp.abs(beta[:, j]), 0.0))
+        for k in range(j + 1, alpha.shape[1]):
+            room = alpha[:, j] + alpha[:, k]
+            cross = jnp.abs(beta[:, j] * alpha[:, k] - beta[:, k] * alpha[:, j])
+            worst = jnp.maximum(worst, cross / jnp.where(room > 0, room, 1.0))
+    return worst
+
+
+_J, _K = np.triu_indices(14, 1)  # the 91 pairs, then each band alone (j = k)
+_J, _K = np.concatenate([_J, np.arange(14)]), np.concatenate([_K, np.arange(14)])
+
+
+@_pair_bound.defjvp
+def _pair_bound_jvp(primals, tangents):
+    """The tangent of the active term: the pairs' and bands' values stacked, `(r, 105, B)`,
+    their argmax, and the derivative of that one (0 where the floor `1 / X_MAX` holds)."""
+    alpha, beta = primals
+    d_alpha, d_beta = tangents
+    worst = _pair_bound(alpha, beta)
+    aj, ak, bj, bk = alpha[:, _J], alpha[:, _K], beta[:, _J], beta[:, _K]
+    pair = _J != _K
+    room = jnp.where(pair[:, None], aj + ak, 1.0)
+    cross = jnp.where(pair[:, None], bj * ak - bk * aj, bj)
+    usable = pair[:, None] | (aj == 0)
+    value = jnp.where(usable, jnp.abs(cross) / jnp.where(room > 0, room, 1.0), 0.0)
+    best = jnp.argmax(value, axis=1)[:, None]
+    take = lambda x: jnp.take_along_axis(x, best, axis=1)[:, 0]  # noqa: E731
+    daj, dak = take(d_alpha[:, _J]), take(d_alpha[:, _K])
+    dbj, dbk = take(d_beta[:, _J]), take(d_beta[:, _K])
+    aj, ak, bj, bk = take(aj), take(ak), take(bj), take(bk)
+    is_pair = take(jnp.broadcast_to(pair[:, None], value.shape))
+    room, sign = take(room), jnp.sign(take(cross))
+    safe = jnp.where(room > 0, room, 1.0)
+    d_pair = (sign * (dbj * ak + bj * dak - dbk * aj - bk * daj) - worst * (daj + dak)) / safe
+    tangent = jnp.where(is_pair, d_pair, sign * dbj)
+    return worst, jnp.where(worst > 1 / X_MAX, tangent, 0.0)
+
+
+def _tolerance(x):
+    """The slack by which an interval of `x` may be empty from rounding alone."""
+    return 1e3 * jnp.finfo(x.dtype).eps * x
+
+
+def _reach(alpha, beta, lo1, hi1, d):
+    """`(lo, hi)` `(B,)`: the `x` from which some `u` meets every band (`(14, B)`) and lands
+    `x + 2 d u` in `[lo1, hi1]`. That band, `|c - x - 2 d u| ≤ r` (`c, r` the interval's centre
+    and half-width), meets band k at `x` when `|c α_k - (α_k - 2 d β_k) x| ≤ r α_k + 2 d`."""
+    c, r = (lo1 + hi1) / 2, (hi1 - lo1) / 2
+    slope = alpha - 2 * d * beta
+    centre, room = c * alpha, r * alpha + 2 * d
+    flat = slope == 0
+    safe = jnp.where(flat, 1.0, slope)
+    one, two = (centre - room) / safe, (centre + room) / safe
+    met = centre <= room  # (centre ≥ 0) where the slope is 0: all x or none
+    lo = jnp.where(flat, jnp.where(met, 0.0, jnp.inf), jnp.minimum(one, two))
+    hi = jnp.where(flat, jnp.where(met, jnp.inf, 0.0), jnp.maximum(one, two))
+    return jnp.maximum(jnp.max(lo, axis=0), 0.0), jnp.min(hi, axis=0)
+
+
+def controllable(dq, ddq, delta, qdd_max, top, end_x):
+    """The controllable sets `K_i = [lo_i, hi_i]` `(N + 1, B)` backwards from `K_N = {end_x}`
+    (`end_x (B,)`), and `feasible (N + 1, B)`: whether `K_i` is non-empty (false from the first
+    empty set back to the start; an empty set is replaced by its upper end, so that the pass
+    goes on with finite numbers). `top (N + 1, B)` is `limit_x`."""
+    end = jnp.broadcast_to(end_x, top[-1].shape).astype(top.dtype)
+    ok_end = end <= top[-1] + _tolerance(top[-1])
+    end = jnp.minimum(end, top[-1])
+
+    at = lambda x, i: jax.lax.dynamic_index_in_dim(x, i, keepdims=False)  # noqa: E731
+    d_all = jnp.broadcast_to(delta, (delta.shape[0], *end.shape))
+
+    def step(k, carry):
+        (lo, hi, ok), (lo1, hi1, ok1, dq1, ddq1) = carry
+        i = dq.shape[0] - 2 - k
+        dq0, ddq0, d = at(dq, i), at(ddq, i), at(d_all, i)
+        alpha, beta = _bands(dq0, ddq0, dq1, ddq1, d, qdd_max)
+        lo0, hi0 = _reach(alpha, beta, lo1, hi1, d)
+        hi0 = jnp.minimum(hi0, at(top, i))
+        ok0 = ok1 & (lo0 <= hi0 + _tolerance(jnp.maximum(lo0, hi0)))
+        lo0 = jnp.minimum(lo0, hi0)
+        put = lambda x, v: jax.lax.dynamic_update_index_in_dim(x, v, i, 0)  # noqa: E731
+        return (put(lo, lo0), put(hi, hi0), put(ok, ok0)), (lo0, hi0, ok0, dq0, ddq0)
+
+    lo = jnp.zeros_like(top).at[-1].set(end)
+    hi = jnp.zeros_like(top).at[-1].set(end)
+    ok = jnp.zeros(top.shape, bool).at[-1].set(ok_end)
+    carry = ((lo, hi, ok), (end, end, ok_end, dq[-1], ddq[-1]))
+    (lo, hi, ok), _ = jax.lax.fori_loop(0, dq.shape[0] - 1, step, carry)
+    return lo, hi, ok
+
+
+def _largest_u(alpha, beta, x):
+    """The largest `u` that meets the bands at `x`: `min_k (1 - β_k x) / α_k` (α > 0)."""
+    free = alpha == 0
+    bound = (1 - beta * x) / jnp.where(free, 1.0, alpha)
+    return jnp.min(jnp.where(free, jnp.inf, bound), axis=0)
+
+
+def greedy(dq, ddq, delta, qdd_max, lo, hi, start_x):
+    """The fastest profile through the controllable sets: from `x_0 = start_x` (clamped into
+    `K_0`), at each stage the largest `u_i` allowed, `x_(i+1) = x_i + 2 Δ_i u_i` (clamped into
+    `K_(i+1)` against rounding). Returns `x (N + 1, B)` and `u (N, B)`."""
+    x0 = jnp.clip(jnp.broadcast_to(start_x, lo[0].shape).astype(lo.dtype), lo[0], hi[0])
+
+    at = lambda x, i: jax.lax.dynamic_index_in_dim(x, i, keepdims=False)  # noqa: E731
+    d_all = jnp.broadcast_to(delta, (delta.shape[0], *x0.shape))
+
+    def step(i, carry):
+        xs, us, x, dq0, ddq0 = carry
+        dq1, ddq1, d = at(dq, i + 1), at(ddq, i + 1), at(d_all, i)
+        lo1, hi1 = at(lo, i + 1), at(hi, i + 1)
+        alpha, beta = _bands(dq0, ddq0, dq1, ddq1, d, qdd_max)
+        u = jnp.minimum(_largest_u(alpha, beta, x), (hi1 - x) / (2 * d))
+        x1 = jnp.clip(x + 2 * d * u, lo1, hi1)
+        xs = jax.lax.dynamic_update_index_in_dim(xs, x1, i + 1, 0)
+        us = jax.lax.dynamic_update_index_in_dim(us, (x1 - x) / (2 * d), i, 0)
+        return xs, us, x1, dq1, ddq1
+
+    xs = jnp.zeros_like(lo).at[0].set(x0)
+    us = jnp.zeros_like(d_all)
+    xs, us, _, _, _ = jax.lax.fori_loop(0, dq.shape[0] - 1, step, (xs, us, x0, dq[0], ddq[0]))
+    return xs, us
