@@ -173,6 +173,7 @@ SECONDS = {
     "test_robot.py": 115,
     "test_analytic.py": 110,
     "test_feasible.py": 105,
+    "test_retime.py": 90,
     "test_cli.py": 90,
     "test_view.py": 150,
     "test_descriptions.py": 60,

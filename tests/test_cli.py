@@ -125,7 +125,17 @@ def _inputs(d: Path) -> dict:
         "t,x,y,z,phi,theta,psi",
         np.column_stack([t, T_path[:, :3, 3], _euler_zyz_of(T_path[:, :3, :3])]),
     )
+    # A joint path for `retime`: 101 samples of a smooth motion with a wave on top.
+    u = np.linspace(0, 1, 101)
+    q_joints = q_a + (u * u * (3 - 2 * u))[:, None] * (q_b - q_a)
+    q_joints = q_joints + 0.2 * np.sin(2 * np.pi * u)[:, None] * np.linspace(1, 0.4, 7)
+    t_joints = 2.0 + 3.0 * u
+    names = "t," + ",".join(f"q{i}" for i in range(1, 8))
+    _write_csv(d / "joints.csv", names, np.column_stack([t_joints, q_joints]))
+    np.save(d / "joints.npy", q_joints)
     return {
+        "t_joints": t_joints,
+        "q_joints": q_joints,
         "q_ik": q_ik,
         "T_solve": T_solve,
         "q_solve": q_solve,
@@ -139,6 +149,9 @@ def _bad_inputs(d: Path) -> None:
     """The malformed input files of BAD."""
     T = np.load(d / "poses.npy")[:3]
     (d / "poses.txt").write_text("1,2,3\n")
+    header = "t," + ",".join(f"q{i}" for i in range(1, 8))
+    (d / "joints_times.csv").write_text(f"{header}\n0,{'0,' * 6}0\n1,{'1,' * 6}1\n1,{'2,' * 6}2\n")
+    (d / "no_q7.csv").write_text("t,q1,q2,q3,q4,q5,q6\n0,0,0,0,0,0,0\n1,1,1,1,1,1,1\n")
     np.save(d / "seeds_short.npy", np.zeros((49, 7)))
     nan = np.zeros((50, 7))
     nan[3, 2] = np.nan
@@ -212,6 +225,17 @@ BAD_IN_PROCESS = [
     ("npy-reflection", ["solve", "reflection.npy", "-o", "p.npy"], 1, "reflection"),
     ("robot-syntax", ["solve", "poses.npy", "--robot", "syntax.toml", "-o", "p.npy"], 1, "line 1"),
     ("robot-no-d7", ["solve", "poses.npy", "--robot", "no_d7.toml", "-o", "p.npy"], 1, "d7"),
+    ("retime-unlimited", ["retime", "joints.csv", "--robot", "paper", "-o", "r.csv"], 1,
+     "no joint has a finite qd_max or qdd_max"),
+    ("retime-times", ["retime", "joints_times.csv", "--robot", "iiwa14", "-o", "r.csv"], 1,
+     "strictly increasing (at sample 1)"),
+    ("retime-columns", ["retime", "no_q7.csv", "--robot", "iiwa14", "-o", "r.csv"], 1,
+     "no column q7"),
+    ("retime-limit", ["retime", "joints.csv", "--robot", "iiwa14", "--qdd-max", "0",
+     "-o", "r.csv"], 1, "--qdd-max must be one or 7 positive numbers"),
+    ("retime-limits", ["retime", "joints.csv", "--robot", "iiwa14", "--qd-max", "1,2",
+     "-o", "r.csv"], 1, "--qd-max must be one or 7 positive numbers"),
+    ("retime-no-robot", ["retime", "joints.csv", "-o", "r.csv"], 2, "--robot"),
     ("branch-alone", ["solve", "poses.npy", "--branch", "1", "-o", "p.npy"], 2, "needs --swivel"),
     ("path-times", ["track", "times.csv", "-o", "p.csv"], 1, "increase strictly; line 4"),
     ("no-orientation", ["solve", "no_orientation.csv", "-o", "p.csv"], 1, "no orientation"),
@@ -259,6 +283,9 @@ BAD_IN_PROCESS = [
 
 GOOD = {
     # longest first: they start in this order
+    "retime": ["retime", "joints.csv", "--robot", "iiwa14", "--qdd-max", "4", "-o", "retimed.npz"],
+    "retime-rate": ["retime", "joints.npy", "--robot", "iiwa14", "--qdd-max", "4", "--rate", "250",
+                    "-o", "retimed.csv"],
     "solve": ["solve", "poses_solve.npy", "--robot", "iiwa14", "-o", "solve.csv"],
     "solve-seed": ["solve", "poses_solve.npy", "--robot", "iiwa14", "--seed", "seeds.npy",
                    "-o", "seed.npy"],
@@ -522,6 +549,51 @@ def test_track_csv_with_the_velocity_limits_of_a_robot_file(runs, work):
     joint = np.unravel_index(np.argmax(ratio), ratio.shape)[1] + 1
     assert joint != 1
     assert f"worst joint speed {ratio.max():.2f} x the limit of joint {joint};" in res.stdout
+
+
+# --- retime -------------------------------------------------------------------------------------
+
+
+def test_retime(runs, work):
+    """The joint path of a .csv file (its t the parameter) retimed as `ck.retime` does, the
+    report with its duration and the worst joint speed (at the limit: time-optimal)."""
+    d, data = work
+    ref = ck.retime(ROBOT, data["q_joints"], s=data["t_joints"], qdd_max=np.full(7, 4.0))
+    res = _ok(runs, "retime")
+    with np.load(d / "retimed.npz") as out:
+        fields = {k: out[k] for k in out.files}
+    assert set(fields) == {"t", "s", "sd", "sdd", "q", "qd", "qdd", "duration"}
+    for name in ("t", "s", "sd", "sdd", "q", "qd", "qdd"):
+        np.testing.assert_allclose(fields[name], np.asarray(getattr(ref, name)), atol=1e-12)
+    assert float(fields["duration"]) == float(ref.duration)
+    assert f"101 samples, the iiwa14 arm: {float(ref.duration):.6g} s (the path took 3 s)" in (
+        res.stdout
+    )
+    ratio = np.abs(fields["qd"]) / np.asarray(ROBOT.qd_max)
+    assert ratio.max() <= 1 + 1e-9
+    assert f"worst joint speed {ratio.max():.2f} x the limit" in res.stdout
+
+
+def test_retime_at_a_rate(runs, work):
+    """`--rate 250`: rows every 4 ms from 0 and the end itself, at `Retimed.at` (an .npy path:
+    its parameter uniform on [0, 1])."""
+    d, data = work
+    ref = ck.retime(ROBOT, data["q_joints"], qdd_max=np.full(7, 4.0))
+    res = _ok(runs, "retime-rate")
+    with open(d / "retimed.csv") as f:
+        header = f.readline().strip().split(",")
+    names = ["t"] + [f"{n}{i}" for n in ("q", "qd", "qdd") for i in range(1, 8)]
+    assert header == names
+    table = np.loadtxt(d / "retimed.csv", delimiter=",", skiprows=1)
+    duration = float(ref.duration)
+    ticks = np.arange(int(np.floor(duration * 250)) + 1) / 250
+    expected = ticks if ticks[-1] == duration else np.append(ticks, duration)
+    np.testing.assert_allclose(table[:, 0], expected, rtol=0, atol=1e-12)
+    q, qd, qdd = (np.asarray(x) for x in ref.at(expected))
+    np.testing.assert_allclose(table[:, 1:8], q, atol=1e-12)
+    np.testing.assert_allclose(table[:, 8:15], qd, atol=1e-12)
+    np.testing.assert_allclose(table[:, 15:], qdd, atol=1e-10)
+    assert f"sampled at 250 Hz ({len(expected)} rows)" in res.stdout
 
 
 def test_the_worst_joint_speed_of_the_report():

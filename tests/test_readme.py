@@ -12,3 +12,4 @@ def test_readme_examples_run(capsys):
         exec(compile(block, "README.md", "exec"), {})
     printed = capsys.readouterr().out
     assert "(8, 7)" in printed and "(3001, 7)" in printed
+    assert "2.598 s instead of 3 s, worst |qd| / qd_max 1.000" in printed

@@ -283,3 +283,67 @@ def run_cache(args) -> int:
     print(f"size:    {files.size() / 1e6:.1f} MB of at most {files.MAX_BYTES / 2**30:.0f} GiB")
     print("clear:   cobot-ik cache --clear (or delete the folder)")
     return 0
+
+
+def _joint_limits(text: str | None, default, what: str):
+    """`--qd-max` / `--qdd-max`: one number for every joint or 7 comma-separated (inf: no
+    limit); None: the robot's."""
+    import numpy as np
+
+    from ._io import InputError
+
+    if text is None:
+        return np.asarray(default, np.float64)
+    try:
+        values = [float(x) for x in text.split(",")]
+    except ValueError:
+        raise InputError(
+            f"{what} must be one number or 7 numbers, comma-separated: {text!r}"
+        ) from None
+    if len(values) not in (1, 7) or not all(v > 0 for v in values):  # (NaN fails)
+        raise InputError(f"{what} must be one or 7 positive numbers (inf: no limit): {text!r}")
+    return np.broadcast_to(np.asarray(values, np.float64), (7,)).copy()
+
+
+def run_retime(args) -> int:
+    """`cobot-ik retime`: the fastest timing of a joint path within the robot's limits."""
+    from . import _io, _robot_file, _write
+
+    out = _io.check_output(args.out, (".csv", ".npz"), (args.path, args.robot))
+    robot = _robot_file.load_robot(args.robot, args.tip, args.tolerance)
+    t, q = _io.read_joint_path(args.path)
+    qd_max = _joint_limits(args.qd_max, robot.qd_max, "--qd-max")
+    qdd_max = _joint_limits(args.qdd_max, robot.qdd_max, "--qdd-max")
+
+    jax.config.update("jax_enable_x64", True)
+    import numpy as np
+
+    from .retiming import retime
+
+    r = retime(robot, q, s=t, qd_max=qd_max, qdd_max=qdd_max)
+    if not bool(r.ok):
+        from .retiming import RetimeStatus
+
+        flags = [f.name for f in RetimeStatus if f and f & int(r.status)]
+        raise _io.InputError(
+            f"{args.path}: no timing within the limits ({', '.join(flags)}): a zero limit on a"
+            " joint that moves, or an end speed the limits cannot reach."
+        )
+    duration = float(r.duration)
+    if args.rate is None:
+        fields = {f: np.asarray(getattr(r, f)) for f in ("t", "s", "sd", "sdd", "q", "qd", "qdd")}
+    else:
+        times = np.arange(int(np.floor(duration * args.rate + 1e-9)) + 1) / args.rate
+        if times[-1] < duration:
+            times = np.append(times, duration)
+        q_t, qd_t, qdd_t = (np.asarray(x) for x in r.at(times))
+        fields = {"t": times, "q": q_t, "qd": qd_t, "qdd": qdd_t}
+    fields["duration"] = np.float64(duration)
+    _write.write_retimed(out, fields)
+    before = "" if t is None else f" (the path took {t[-1] - t[0]:g} s)"
+    rate = "" if args.rate is None else f", sampled at {args.rate:g} Hz ({len(fields['t'])} rows)"
+    print(
+        f"cobot-ik retime: {len(q)} samples, the {robot.name} arm: {duration:.6g} s{before},"
+        f" {_worst_speed(fields['qd'], qd_max)}{rate}; wrote {out}"
+    )
+    return 0

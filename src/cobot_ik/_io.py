@@ -368,3 +368,71 @@ def read_path(path: str) -> tuple[np.ndarray, np.ndarray]:
         where = f"line {rows[i]}" if rows is not None else f"t[{i}]"
         raise InputError(f"{p}: times must increase strictly; {where} is {t[i]} after {t[i - 1]}.")
     return t, T
+
+
+JOINT_COLUMNS = tuple(f"q{i}" for i in range(1, 8))
+
+
+def read_joint_path(path: str) -> tuple[np.ndarray | None, np.ndarray]:
+    """A joint path: its parameter `(n,)` (the times `t` of a tracked trajectory; None where
+    the file has none) and its samples `(n, 7)` rad, n >= 2, float64, checked: from an .npz
+    file (arrays q and, optionally, t: the output of `cobot-ik track`), a .csv file (columns
+    q1..q7 and, optionally, t) or an .npy file (one (n, 7) array)."""
+    p, ext = _existing(path, (".npz", ".csv", ".npy"), "joint path")
+    t = None
+    if ext == ".npy":
+        q = _float_array(_load(p), str(p))
+    elif ext == ".npz":
+        archive = _load(p)
+        if not hasattr(archive, "files"):
+            raise InputError(f"{p}: not an .npz archive (it holds a single array).")
+        with archive:
+            if "q" not in archive.files:
+                raise InputError(f"{p}: no array q (n, 7) in it; it has {archive.files}.")
+            q = _float_array(archive["q"], f"{p}: q")
+            if TIME_COLUMN in archive.files:
+                t = _float_array(archive[TIME_COLUMN], f"{p}: t")
+    else:
+        q, t = _joint_columns(p)
+    if q.ndim != 2 or q.shape[1] != 7 or len(q) < 2:
+        raise InputError(f"{p}: the joint path must have shape (n, 7), n >= 2; got {q.shape}.")
+    bad = ~np.isfinite(q).all(axis=1)
+    if bad.any():
+        raise InputError(f"{p}: sample {int(np.argmax(bad))} of q is not finite.")
+    if t is not None:
+        if t.shape != (len(q),):
+            raise InputError(f"{p}: t must have shape ({len(q)},), got {t.shape}.")
+        steps = np.diff(t)
+        if not (np.isfinite(t).all() and np.all(steps > 0)):
+            i = int(np.argmax(~(steps > 0))) if not np.all(steps > 0) else 0
+            raise InputError(f"{p}: t must be finite and strictly increasing (at sample {i}).")
+    return t, q
+
+
+def _joint_columns(p: Path) -> tuple[np.ndarray, np.ndarray | None]:
+    """q1..q7 `(n, 7)` and t `(n,)` (None without the column) of a .csv file."""
+    text = p.read_text(encoding="utf-8-sig", errors="replace")
+    lines = [line for line in text.splitlines() if line.strip()]
+    if not lines:
+        raise InputError(f"{p}: empty file; a header line is needed (t, q1..q7).")
+    names = [h.strip().strip("\"'").strip().lower() for h in lines[0].lstrip("#").split(",")]
+    missing = [c for c in JOINT_COLUMNS if c not in names]
+    if missing:
+        raise InputError(f"{p}: the header has no column {', '.join(missing)} (t, q1..q7).")
+    wanted = ([TIME_COLUMN] if TIME_COLUMN in names else []) + list(JOINT_COLUMNS)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            data = np.loadtxt(
+                lines[1:],
+                delimiter=",",
+                usecols=[names.index(c) for c in wanted],
+                ndmin=2,
+                comments=None,
+            )
+    except ValueError:
+        raise InputError(f"{p}: cannot read the rows as numbers.") from None
+    data = data.reshape((-1, len(wanted)))
+    if wanted[0] == TIME_COLUMN:
+        return data[:, 1:], data[:, 0]
+    return data, None

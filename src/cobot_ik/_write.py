@@ -175,3 +175,16 @@ def write_track(out: Path, fields: dict[str, np.ndarray]) -> None:
     columns.update({f"q{i + 1}": fields["q"][:, i] for i in range(7)})
     columns.update({c: fields[c] for c in TRACK_CSV_COLUMNS})
     write_atomically({out: _csv_writer(columns, set())})
+
+
+def write_retimed(out: Path, fields: dict[str, np.ndarray]) -> None:
+    """A retimed path (`t (n,)`, `q`, `qd`, `qdd (n, 7)`, and in an .npz also `s`, `sd`, `sdd`
+    and `duration`) to an .npz (every field) or a .csv file (t, q1..q7, qd1..qd7, qdd1..qdd7)."""
+    if out.suffix.lower() == ".npz":
+        arrays = {k: np.asarray(v) for k, v in fields.items()}
+        write_atomically({out: lambda f: np.savez(f, **arrays)})
+        return
+    columns = {"t": fields["t"]}
+    for name in ("q", "qd", "qdd"):
+        columns.update({f"{name}{i + 1}": fields[name][:, i] for i in range(7)})
+    write_atomically({out: _csv_writer(columns, set())})

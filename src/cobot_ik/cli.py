@@ -3,17 +3,20 @@
     cobot-ik solve POSES [--swivel θ [--branch B] | --objective NAME | --seed SEEDS]
                    [--robot R [--tip NAME] [--tolerance TOL]] -o OUT
     cobot-ik track PATH [--swivel θ0] [--branch B] [--dt DT] [--robot R [--tip NAME]] -o OUT
+    cobot-ik retime FILE --robot R [--qd-max V] [--qdd-max A] [--rate HZ] -o OUT
     cobot-ik demo [--robot NAME] [--n N] [--seed S] [--paths P] [--out DIR]
     cobot-ik cache [--clear]
 
 `solve` solves the inverse kinematics of a file of poses: the analytic IK at one swivel angle
 and branch (`--swivel`), or the best configuration inside the joint limits over all swivel
 angles and branches by an objective (`ck.solve`). `track` follows a sampled path with the
-paper's Jacobian method (`ck.track`). `demo` solves the analytic IK for a batch of random
-reachable poses and prints the round-trip error and the throughput, then tracks the paper's
-three experiments (batched, with perturbations), prints their errors beside the paper's
-2.5e-6 m and writes their figures and an animation into `--out` (see `cobot_ik._demo`).
-File formats: `cobot-ik solve --help`, `cobot-ik track --help`.
+paper's Jacobian method (`ck.track`). `retime` gives a joint path (the output of `track`) the
+fastest timing within the joint velocity and acceleration limits (`ck.retime`). `demo` solves
+the analytic IK for a batch of random reachable poses and prints the round-trip error and the
+throughput, then tracks the paper's three experiments (batched, with perturbations), prints
+their errors beside the paper's 2.5e-6 m and writes their figures and an animation into
+`--out` (see `cobot_ik._demo`).
+File formats: `cobot-ik solve --help`, `cobot-ik track --help`, `cobot-ik retime --help`.
 
 Bad input (a missing or malformed file, a bad option) ends the command with exit status 1
 (2 for a usage error) and one line on stderr, `cobot-ik: error: ...`; input is read and
@@ -34,6 +37,7 @@ from ._commands import (
     SOLVE_CHUNK,
     TRACK_CHUNK,
     run_cache,
+    run_retime,
     run_solve,
     run_track,
     run_view,
@@ -112,6 +116,26 @@ The tracker starts from the analytic IK of the first pose at --swivel and --bran
 examples:
   cobot-ik track path.csv --robot iiwa14 -o trajectory.csv
   cobot-ik track path.npz --swivel 1.0 --dt 5e-4 --integrator rk4 -o trajectory.npz
+"""
+
+
+RETIME_EPILOG = """\
+joint path files:
+  .npz   arrays q (n, 7) rad and, optionally, t (n,) s: the output of `cobot-ik track`.
+  .csv   columns q1..q7 (rad) and, optionally, t (s), strictly increasing.
+  .npy   one (n, 7) array (rad); its parameter is then uniform on [0, 1].
+The n >= 2 samples are joined by the C2 cubic spline through them (not-a-knot ends); the
+timing is TOPP-RA's (cobot_ik.retime), from rest to rest.
+
+output (by the extension of OUT):
+  .csv   columns t (s), q1..q7 (rad), qd1..qd7 (rad/s), qdd1..qdd7 (rad/s²), one row per
+         sample (or per tick with --rate).
+  .npz   t, q, qd, qdd and duration; without --rate also s, sd (ds/dt) and sdd (d²s/dt²).
+
+examples:
+  cobot-ik track path.npz --robot iiwa14 -o tracked.npz
+  cobot-ik retime tracked.npz --robot iiwa14 --qdd-max 4 -o timed.csv
+  cobot-ik retime joints.npy --robot iiwa14 --qdd-max 4 --rate 1000 -o timed.npz
 """
 
 
@@ -286,6 +310,40 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--null-gain", type=_finite("positive"), default=1.0, help="its gain (1.0)")
     _common(p, f"time steps per compiled segment (default {TRACK_CHUNK:,})")
     p.set_defaults(run=run_track, parser=p)
+
+    p = commands.add_parser(
+        "retime",
+        help="time a joint path as fast as the joint limits allow",
+        description="The fastest timing of the joint path FILE within the joint velocity and\n"
+        "acceleration limits (cobot_ik.retime, TOPP-RA), the path itself unchanged.",
+        epilog=RETIME_EPILOG,
+        formatter_class=raw,
+    )
+    p.add_argument("path", metavar="FILE", help="the joint path, .npz, .csv or .npy (see below)")
+    p.add_argument(
+        "--qd-max",
+        default=None,
+        metavar="V",
+        help="velocity limits, rad/s: one number or 7, comma-separated (default the robot's)",
+    )
+    p.add_argument(
+        "--qdd-max",
+        default=None,
+        metavar="A",
+        help="acceleration limits, rad/s²: one number or 7 (default the robot's; the presets"
+        " have none)",
+    )
+    p.add_argument(
+        "--rate",
+        type=_finite("positive"),
+        default=None,
+        metavar="HZ",
+        help="sample the result at this rate (from 0 to the end, and the end) for a controller",
+    )
+    p.add_argument("--robot", required=True, metavar="NAME|FILE", help=ROBOT_HELP)
+    _robot_file_options(p)
+    p.add_argument("-o", "--out", required=True, metavar="OUT", help="output, .csv or .npz")
+    p.set_defaults(run=run_retime, parser=p)
 
     p = commands.add_parser(
         "demo",

@@ -114,6 +114,12 @@ def retime(
     finely as 1,001 samples over a few waypoints. The joints follow the same geometric path
     whatever its timing, so the retimed path of `track` passes through the same tool poses.
 
+    Precision: the limits bind the path's second derivative, which a spline reads from second
+    differences of the samples: float32 samples `Δs` apart carry a rounding noise of about
+    `1e-7 |q| / Δs²` in it. For the paper's path (3,001 samples 1 ms apart) float32 gives a
+    5% longer duration than float64 (2.73 s against 2.60 s); retime finely sampled paths in
+    float64 (`jax.config.update("jax_enable_x64", True)`).
+
     Args:
         robot: the arm; its `qd_max` and `qdd_max` are the default limits.
         q: `(..., n, 7)` samples of joint paths, rad (n ≥ 2), or a `TrackResult`, whose `q`
