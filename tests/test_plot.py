@@ -366,3 +366,23 @@ def test_public_names():
         assert getattr(plot, name) is not None
     new = {"robot_skeleton", "configurations", "tracking_errors", "wrist_path", "animate"}
     assert new <= set(plot.__all__)
+
+
+def test_retimed_draws_the_speed_under_its_limit_curves():
+    """`plot.retimed`: ṡ(s) never above the curve of both limits (TOPP-RA's maximum velocity
+    curve), which is never above the velocity curve; the joint ratios at most 1."""
+    u = np.linspace(0.0, 1.0, 101)
+    q = 0.5 * np.sin(np.pi * u)[:, None] * np.linspace(1.0, 2.0, 7) + 0.1 * u[:, None]
+    qd_max, qdd_max = np.asarray(ck.IIWA14.qd_max), np.full(7, 4.0)
+    r = ck.retime(ck.IIWA14, np.stack([q, 0.5 * q]), qd_max=qd_max, qdd_max=qdd_max)
+    fig = plot.retimed(r, qd_max, qdd_max, index=(1,), title="retimed")
+    ax_s, ax_v, ax_a = fig.axes[:3]
+    velocity, both, speed = (np.asarray(line.get_ydata()) for line in ax_s.lines[:3])
+    np.testing.assert_allclose(speed, np.asarray(r.sd[1]))
+    assert np.all(speed <= both * (1 + 1e-9)) and np.all(both <= velocity * (1 + 1e-9))
+    assert len(ax_v.lines) == 8 and len(ax_a.lines) == 8  # 7 joints and the limit
+    for ax in (ax_v, ax_a):
+        for line in ax.lines[:7]:
+            assert np.max(line.get_ydata()) <= 1 + 1e-6
+    assert fig._suptitle.get_text() == "retimed"
+    fig.savefig(io.BytesIO(), format="png")

@@ -226,6 +226,13 @@ def test_under_jit_bad_input_is_a_status_without_nan():
     assert not np.any(np.asarray(r.ok))
     for field in r:
         assert not np.any(np.isnan(np.asarray(field)))
+    # one grid for all: a bad path beside good ones leaves theirs as they are
+    shared = jax.jit(run)(q, SMALL_S, QD_MAX, 0.0)
+    alone = ck.retime(ROBOT, SMALL_Q[[0, 1, 3]], s=SMALL_S, qdd_max=QDD_MAX)
+    np.testing.assert_array_equal(np.asarray(shared.ok), [True, True, False, True])
+    np.testing.assert_allclose(
+        np.asarray(shared.duration)[[0, 1, 3]], np.asarray(alone.duration), rtol=1e-12
+    )
 
 
 def test_the_duration_is_differentiable():

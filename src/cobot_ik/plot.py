@@ -9,7 +9,8 @@ units (rad, rad/s, m, s); angles are shown in degrees, lengths in metres.
 
 - 2-D: `swivel_objective`, `swivel_profile` (swivel angles and feasible sets),
   `joint_trajectories`, `joint_speeds`, `tracking_errors` (the paper's Fig. 4e),
-  `wrist_path` (Fig. 6, the wrist centre through the shoulder singularity).
+  `wrist_path` (Fig. 6, the wrist centre through the shoulder singularity), `retimed` (a
+  `retime` result: the path speed under its limit curves, the joints against their limits).
 - 3-D (from `cobot_ik._plot3d`): `robot_skeleton` (links, joints, flange frame, elbow
   circle), `configurations` (Fig. 4b), `animate` (a GIF of a tracked path).
 
@@ -30,6 +31,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from ._plot3d import MAX_FRAMES, animate, configurations, robot_skeleton
+from ._plot_retime import retimed
 from ._plot_time import (
     ERROR_FLOOR,
     as_curves,
@@ -48,6 +50,7 @@ __all__ = [
     "configurations",
     "joint_speeds",
     "joint_trajectories",
+    "retimed",
     "robot_skeleton",
     "swivel_objective",
     "swivel_profile",

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _batch, _checks
+from . import _checks
 from . import _reachability as reach
 from . import _spline as spline
 from . import _vec as v
@@ -125,7 +125,9 @@ def retime(
         q: `(..., n, 7)` samples of joint paths, rad (n ≥ 2), or a `TrackResult`, whose `q`
             at its times `t` stand for the path (its parameter is then its time, s).
         s: the samples' path parameter, `(n,)` or `(..., n)`, strictly increasing. Default:
-            uniform on [0, 1] (any parameter gives the same timing up to rounding).
+            uniform on [0, 1]. (The spline between the samples depends on it: another
+            parameter of the same samples is another curve between them, and its timing differs
+            by as much as the curves do.)
         qd_max: `(7,)` or `(..., 7)` joint velocity limits, rad/s, ≥ 0 (inf: none). Default
             the robot's.
         qdd_max: `(7,)` or `(..., 7)` joint acceleration limits, rad/s², ≥ 0 (inf: none).
@@ -184,51 +186,10 @@ def retime(
     concrete = _checks.is_concrete(*args)
     if concrete:
         _check_values(*args)
-    out = _in_parts(args) if concrete else _retime(*args)
+    out = _retime(*args)
     if concrete:
         _explain(out, start)
     return out
-
-
-_CORE_NDIMS = (2, 1, 1, 1, 0, 0)  # (q, s, qd_max, qdd_max, start, end)
-
-
-def _in_parts(args: tuple) -> Retimed:
-    """`_retime(*args)` with the batch of paths split over the CPU's cores (`_batch.parts`:
-    concrete input only), each part a call of the same program from a thread of its own; the
-    last part is shifted back to end at the last path (it overlaps its predecessor, so that
-    all parts have one shape and one program)."""
-    batch = jnp.broadcast_shapes(
-        *(a.shape[: a.ndim - k] for a, k in zip(args, _CORE_NDIMS, strict=True))
-    )
-    rows = math.prod(batch)
-    k = _batch.parts(rows, args)
-    if k < 2:
-        return _retime(*args)
-    flat = [
-        a
-        if a.ndim == c
-        else jnp.broadcast_to(a, (*batch, *a.shape[a.ndim - c :])).reshape(
-            (rows, *a.shape[a.ndim - c :])
-        )
-        for a, c in zip(args, _CORE_NDIMS, strict=True)
-    ]
-    size = -(-rows // k)
-    starts = [min(i * size, rows - size) for i in range(k)]
-    parts = [
-        tuple(
-            a if a.ndim == c else a[start : start + size]
-            for a, c in zip(flat, _CORE_NDIMS, strict=True)
-        )
-        for start in starts
-    ]
-    results = _batch.map_parts(_retime, parts, ("retime", _batch.signature(parts[0])))
-    keep = [slice(0, size)] * (k - 1) + [slice(starts[-2] + size - starts[-1], size)]
-    joined = [
-        jnp.concatenate([field[part] for field, part in zip(fields, keep, strict=True)])
-        for fields in zip(*results, strict=True)
-    ]
-    return Retimed(*(x.reshape((*batch, *x.shape[1:])) for x in joined))
 
 
 def _limit(x, name: str, dtype):
@@ -312,8 +273,9 @@ def _retime(q, s, qd_max, qdd_max, start, end) -> Retimed:
     # computed on harmless stand-ins (at rest on a uniform grid) and flagged.
     q = jnp.where(valid, _grid_first(q, batch, (n, 7)), 0.0)
     shared = s.ndim == 1  # (one grid for every path: the spline's pivots computed once)
-    if shared:
-        s = jnp.where(jnp.all(valid), s, jnp.linspace(0.0, 1.0, n, dtype=q.dtype))[:, None]
+    if shared:  # (bad for every path or for none: the other paths' input does not count)
+        usable = jnp.all(jnp.isfinite(s)) & jnp.all(jnp.diff(s) > 0)
+        s = jnp.where(usable, s, jnp.linspace(0.0, 1.0, n, dtype=q.dtype))[:, None]
     else:
         uniform = jnp.linspace(0.0, 1.0, n, dtype=q.dtype)[:, None]
         s = jnp.where(valid, _grid_first(s, batch, (n,)), uniform)
