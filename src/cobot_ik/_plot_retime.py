@@ -61,8 +61,8 @@ def retimed(r: Retimed, qd_max, qdd_max, *, index: tuple = (), title: str | None
     ax_s.plot(
         s,
         np.minimum(both_curve, ceiling),
-        color="tab:red",
-        linewidth=1.0,
+        color="tab:orange",
+        linewidth=1.2,
         label="velocity and acceleration limits",
     )
     ax_s.plot(s, sd, color="tab:blue", linewidth=1.6, label="ṡ, retimed")
@@ -80,11 +80,11 @@ def retimed(r: Retimed, qd_max, qdd_max, *, index: tuple = (), title: str | None
         ax.axhline(1.0, **LIMIT_STYLE)
         ax.set_ylabel(name)
         ax.set_xlabel("t (s)")
-        ax.set_ylim(0, 1.1)
+        ax.set_ylim(0, 1.3)  # (room for the legend above the limit)
         ax.grid(alpha=0.3)
     handles, _ = ax_v.get_legend_handles_labels()
     if handles:
-        ax_v.legend(fontsize="small", ncol=7, loc="lower center")
+        ax_v.legend(fontsize="small", ncol=7, loc="upper center", frameon=False)
     ax_s.grid(alpha=0.3)
     if title:
         fig.suptitle(title)

@@ -24,8 +24,8 @@ an interval of `x`. So the set of `x` from which some `u` is allowed is an inter
 intervals: no linear program. The acceleration bands (c = 0) give an upper bound on `x` per
 stage (`limit_x`), independent of the rest. The controllable set `K_i` (the `x_i` from which
 the end speed can be reached) follows from `K_{i+1}` by the same rule with one more band,
-`K_{i+1}` itself (`lo ≤ x + 2 Δ u ≤ hi`): a backward `lax.scan` (`controllable`). The fastest
-profile is then the greedy forward pass that takes the largest allowed `u` at each stage
+`K_{i+1}` itself (`lo ≤ x + 2 Δ u ≤ hi`): a backward loop (`controllable`). The fastest
+profile is then the greedy forward loop that takes the largest allowed `u` at each stage
 (`greedy`), and the time of an interval is `2 Δ_i / (ṡ_i + ṡ_(i+1))`.
 
 Unbounded limits (inf), a vanishing `q'` and `Δ` of any size give unbounded or empty intervals
@@ -47,7 +47,8 @@ SMALLEST_LIMIT = 1e-9
 
 # Layout: the grid axis first, then the joints, then one flat batch axis: `dq`, `ddq`
 # `(N + 1, 7, B)`, `delta` `(N, B)` (or `(N, 1)`, shared), limits `(7, B)`; a stage's joint j is
-# then a contiguous `(B,)` vector, and a `lax.scan` step reads its slice without a transpose.
+# then a contiguous `(B,)` vector, and a loop's step reads its slice without a transpose (the
+# loops index the whole arrays: a `lax.scan` over slices of them copied each one first).
 
 
 def _bands(dq0, ddq0, dq1, ddq1, d, qdd_max):
