@@ -32,8 +32,9 @@ test: lint
 	$(BIN)/python -m pytest -n 2 --dist loadfile --no-loadscope-reorder
 
 # The benchmark suite: writes benchmarks/results.json, results.md and throughput.png (about
-# 25 minutes on 2 cores; `$(BIN)/python benchmarks/run.py --quick` is a smoke run).
-bench: $(VENV)/.installed
+# 25 minutes on 2 cores; `$(BIN)/python benchmarks/run.py --quick` is a smoke run). With the
+# dev extras: toppra, the retiming reference measured in the same run.
+bench: $(VENV)/.installed-dev
 	$(BIN)/python benchmarks/run.py
 
 # The peer libraries (EAIK, TRAC-IK, pytorch-kinematics with the CPU torch) in a venv of their

@@ -4,7 +4,7 @@
     .venv-peers/bin/python benchmarks/peers.py [--n 1000] [--quick] [--json PATH]
 
 It runs in its own venv with the `peers` extra (eaik, pytracik, pytorch-kinematics and the CPU
-build of torch), not in `make test`. Every library gets the KUKA LBR iiwa 14 (`ck.IIWA14`):
+build of torch, toppra), not in `make test`. Every library gets the KUKA LBR iiwa 14 (`ck.IIWA14`):
 TRAC-IK and pytorch-kinematics read the URDF that `ck.descriptions.to_urdf` writes; EAIK takes
 the joint frames at q = 0 with joint 3 locked at q3 = 0, since it solves only chains of up to six
 joints. Before anything is timed, each library's forward kinematics must equal `ck.fk` on 20
@@ -22,7 +22,9 @@ shrunk by 1e-3 rad, and `T = ck.fk(robot, q)` (the general set), and the same dr
   where the 1,000 call says it would take over a minute); for EAIK and TRAC-IK, which solve one
   pose a call, the Python loop over the poses.
 
-Prints a markdown table and writes `benchmarks/peers.json`. `--quick` is a smoke run on 100
+Then the retiming peer: toppra and `ck.retime` on the same spline paths, samples and limits
+(`retime.py`: durations, the limits at the samples, time per path). Prints markdown tables and
+writes `benchmarks/peers.json`. `--quick` is a smoke run on 100
 poses that writes no file unless `--json` is given.
 """
 
@@ -49,6 +51,7 @@ from cobot_ik._chain import robot_origins as joint_origins  # noqa: E402
 from cobot_ik.descriptions import to_urdf as robot_urdf  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
+import retime  # noqa: E402
 from common import machine  # noqa: E402
 
 try:
@@ -578,7 +581,10 @@ def main() -> None:
         ]
         rows = [measure(p, robot, pose_sets[p.poses], n, batches, singles) for p in peers]
 
-    report = "\n\n".join([table(rows, batches), legend(n, singles, rows, checks)])
+    retiming = retime.measure(100 if args.quick else 1000, 5 if args.quick else 40)
+    report = "\n\n".join(
+        [table(rows, batches), legend(n, singles, rows, checks), retime.markdown(retiming)]
+    )
     print()
     print(report)
     if json_path:
@@ -586,6 +592,7 @@ def main() -> None:
             "machine": machine(),
             "date": datetime.date.today().isoformat(),
             "versions": versions(),
+            "retiming": retiming,
             "settings": {
                 "robot": robot.name,
                 "n": n,

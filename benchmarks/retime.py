@@ -2,6 +2,8 @@
 
     python benchmarks/retime.py [--paths 1000] [--toppra-paths 40] [--json benchmarks/retime.json]
 
+(`make bench` runs it as a section of `run.py`, `make peers` at the end of `peers.py`.)
+
 Paths: random C² splines through 8 waypoints inside the iiwa 14's limits (90% of each range),
 1,001 samples on s in [0, 1]; limits: the iiwa 14's `qd_max` and `qdd_max` = 4 rad/s². toppra
 (`TOPPRA` with its joint velocity and acceleration constraints on the same grid, its default
@@ -140,19 +142,25 @@ def markdown(report: dict) -> str:
     return "\n".join(lines)
 
 
+def measure(paths: int = 1000, toppra_paths: int = 40) -> dict:
+    """The report of one run: toppra on the first `toppra_paths` (where installed), cobot-ik on
+    all `paths` (`make bench` and `make peers` call it)."""
+    q, s = spline_paths(max(paths, toppra_paths))
+    return {
+        "machine": machine_info(),
+        "date": time.strftime("%Y-%m-%d"),
+        "toppra": toppra_run(q[:toppra_paths], s),
+        "cobot_ik": ours_run(q[:paths], s),
+    }
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--paths", type=int, default=1000)
     parser.add_argument("--toppra-paths", type=int, default=40)
     parser.add_argument("--json", default=os.path.join(os.path.dirname(__file__), "retime.json"))
     args = parser.parse_args()
-    q, s = spline_paths(max(args.paths, args.toppra_paths))
-    report = {
-        "machine": machine_info(),
-        "date": time.strftime("%Y-%m-%d"),
-        "toppra": toppra_run(q[: args.toppra_paths], s),
-        "cobot_ik": ours_run(q[: args.paths], s),
-    }
+    report = measure(args.paths, args.toppra_paths)
     print(markdown(report), flush=True)
     with open(args.json, "w") as f:
         json.dump(report, f, indent=1)

@@ -8,6 +8,8 @@ Runs, in one process (memory cases and latency's first calls in processes of the
 - `tracking.measure`: the decoupled and full-Jacobian trackers and the limit kernel, float32
   and float64, 1 to 10^4 paths of 3,001 steps;
 - the swivel choice on the iiwa 14 (`optimize_swivel`, `feasible_swivel`, `solve`);
+- `retime.measure`: 1,000 spline paths retimed in one call and one at a time, against toppra
+  on 40 of them in the same run (where toppra is installed: the dev extras);
 - `memory.measure`: peak resident memory, one call against streamed `solve_in_chunks`;
 - `latency.measure`: one pose a call: first calls in fresh processes (new machine, second
   process on the program cache), steady calls, and the kernels of the compiled programs;
@@ -40,6 +42,7 @@ sys.path.insert(0, HERE)
 import analytic_ik  # noqa: E402
 import latency  # noqa: E402
 import memory  # noqa: E402
+import retime  # noqa: E402
 import tracking  # noqa: E402
 from common import machine_info, random_q  # noqa: E402
 from limit import ik_counts, track_step_counts  # noqa: E402
@@ -217,6 +220,8 @@ def markdown(results: dict) -> str:
         *_rerun_note(results.get("swivel_machine")),
         swivel_table(results["swivel"]),
     ]
+    if results.get("retiming"):
+        parts += ["", retime.markdown(results["retiming"])]
     if results.get("memory"):
         parts += ["", "## Peak resident memory", "", memory.table(results["memory"])]
     if results.get("latency"):
@@ -319,6 +324,9 @@ def main() -> None:
     results["tracking"] = tracking.measure(batches, 301 if q else 3001, repeats=2 if q else 3)
     print("## swivel", flush=True)
     results["swivel"] = _swivel(q)
+    print("## retiming", flush=True)
+    results["retiming"] = retime.measure(100 if q else 1000, 5 if q else 40)
+    print(retime.markdown(results["retiming"]), flush=True)
     if not args.skip_memory:
         print("## memory", flush=True)
         results["memory"] = memory.measure(q)
