@@ -214,14 +214,16 @@ def _check_values(q, s, qd_max, qdd_max, start, end) -> None:
     if not np.all(steps > 0):
         at = _first_bad(~(steps > 0))
         raise ValueError(
-            f"s must be strictly increasing; s{list(at)} = {s[at]!r} is followed by"
-            f" {s[(*at[:-1], at[-1] + 1)]!r}."
+            f"s must be strictly increasing; s{list(at)} = {float(s[at]):g} is followed by"
+            f" {float(s[(*at[:-1], at[-1] + 1)]):g}."
         )
     for x, name in ((qd_max, "qd_max"), (qdd_max, "qdd_max")):
         x = np.asarray(x)
         if np.any(np.isnan(x) | (x < 0)):
             at = _first_bad(np.isnan(x) | (x < 0))
-            raise ValueError(f"{name} must be ≥ 0 (inf: no limit); {name}{list(at)} is {x[at]}.")
+            raise ValueError(
+                f"{name} must be ≥ 0 (inf: no limit); {name}{list(at)} is {float(x[at])}."
+            )
     if np.any(np.all(np.isinf(np.asarray(qd_max)) & np.isinf(np.asarray(qdd_max)), axis=-1)):
         raise ValueError(
             "no joint has a finite qd_max or qdd_max: nothing limits the timing (give the limits,"
@@ -231,12 +233,12 @@ def _check_values(q, s, qd_max, qdd_max, start, end) -> None:
         x = np.asarray(x)
         if not np.all(np.isfinite(x) & (x >= 0)):
             at = _first_bad(~(np.isfinite(x) & (x >= 0)))
-            raise ValueError(f"{name} must be finite and ≥ 0, got {x[at] if at else x}.")
+            raise ValueError(f"{name} must be finite and ≥ 0, got {float(x[at] if at else x)}.")
 
 
 def _explain(out: Retimed, start) -> None:
-    """Outside `jit`: a start speed beyond the limits is a `ValueError` (the largest allowed
-    is `sqrt(hi_0)`, found by the computation)."""
+    """Outside `jit`: a start speed beyond the limits is a `ValueError` (found by the
+    computation: the controllable set of the first sample)."""
     status = np.asarray(out.status)
     bad = (status & RetimeStatus.START_SPEED) != 0
     if np.any(bad):
