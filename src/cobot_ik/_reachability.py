@@ -157,7 +157,7 @@ def _pair_bound_jvp(primals, tangents):
     return worst, jnp.where(worst > 1 / X_MAX, tangent, 0.0)
 
 
-def _tolerance(x):
+def slack(x):
     """The slack by which an interval of `x` may be empty from rounding alone."""
     return 1e3 * jnp.finfo(x.dtype).eps * x
 
@@ -184,7 +184,7 @@ def controllable(dq, ddq, delta, qdd_max, top, end_x):
     empty set back to the start; an empty set is replaced by its upper end, so that the pass
     goes on with finite numbers). `top (N + 1, B)` is `limit_x`."""
     end = jnp.broadcast_to(end_x, top[-1].shape).astype(top.dtype)
-    ok_end = end <= top[-1] + _tolerance(top[-1])
+    ok_end = end <= top[-1] + slack(top[-1])
     end = jnp.minimum(end, top[-1])
 
     at = lambda x, i: jax.lax.dynamic_index_in_dim(x, i, keepdims=False)  # noqa: E731
@@ -197,7 +197,7 @@ def controllable(dq, ddq, delta, qdd_max, top, end_x):
         alpha, beta = _bands(dq0, ddq0, dq1, ddq1, d, qdd_max)
         lo0, hi0 = _reach(alpha, beta, lo1, hi1, d)
         hi0 = jnp.minimum(hi0, at(top, i))
-        ok0 = ok1 & (lo0 <= hi0 + _tolerance(jnp.maximum(lo0, hi0)))
+        ok0 = ok1 & (lo0 <= hi0 + slack(jnp.maximum(lo0, hi0)))
         lo0 = jnp.minimum(lo0, hi0)
         put = lambda x, v: jax.lax.dynamic_update_index_in_dim(x, v, i, 0)  # noqa: E731
         return (put(lo, lo0), put(hi, hi0), put(ok, ok0)), (lo0, hi0, ok0, dq0, ddq0)

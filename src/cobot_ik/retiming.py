@@ -292,7 +292,7 @@ def _retime(q, s, qd_max, qdd_max, start, end) -> Retimed:
     top = reach.limit_x(slopes, curvature, delta, qd_max, qdd_max)
     lo, hi, feasible = reach.controllable(slopes, curvature, delta, qdd_max, top, end * end)
     start_x = start * start
-    start_ok = start_x <= hi[0] + 1e3 * jnp.finfo(q.dtype).eps * hi[0]
+    start_ok = start_x <= hi[0] + reach.slack(hi[0])
     x, u = reach.greedy(slopes, curvature, delta, qdd_max, lo, hi, start_x)
 
     sd = v.safe_sqrt(x)  # (n, B); (a zero derivative at rest, not an infinite one)
