@@ -26,12 +26,14 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
-from scipy.interpolate import CubicSpline  # noqa: E402
 
 import cobot_ik as ck  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
 from common import machine_info  # noqa: E402
+
+sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
+import helpers  # noqa: E402  (the tests' random spline paths)
 
 ROBOT = ck.IIWA14
 QDD_MAX = np.full(7, 4.0)
@@ -39,13 +41,7 @@ SAMPLES = 1001
 
 
 def spline_paths(count: int, seed: int = 7) -> tuple[np.ndarray, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    lo, hi = np.asarray(ROBOT.q_min), np.asarray(ROBOT.q_max)
-    mid, half = (lo + hi) / 2, 0.45 * (hi - lo)
-    s = np.linspace(0.0, 1.0, SAMPLES)
-    knots = np.linspace(0.0, 1.0, 8)
-    q = [CubicSpline(knots, mid + half * rng.uniform(-1, 1, (8, 7)))(s) for _ in range(count)]
-    return np.array(q), s
+    return helpers.spline_paths(ROBOT, count, SAMPLES, seed)
 
 
 def toppra_run(q: np.ndarray, s: np.ndarray) -> dict | None:

@@ -1,5 +1,5 @@
-"""Test helpers: random rotations, transforms, robots and configurations; a user's path class;
-a headless Chromium for the view."""
+"""Test helpers: random rotations, transforms, robots, configurations and joint paths; a user's
+path class; a headless Chromium for the view."""
 
 import dataclasses
 import shutil
@@ -55,6 +55,23 @@ def random_q(robot: ck.Robot, n, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     shape = (n,) if isinstance(n, int) else tuple(n)
     return rng.uniform(np.asarray(robot.q_min), np.asarray(robot.q_max), (*shape, 7))
+
+
+def spline_paths(
+    robot: ck.Robot, count: int, samples: int, seed: int = 7
+) -> tuple[np.ndarray, np.ndarray]:
+    """`count` random C² paths through 8 waypoints inside `robot`'s limits (90% of each
+    range), sampled `samples` times on s in [0, 1]: `(q (count, samples, 7), s (samples,))`.
+    The paths of `retime`'s tests and of `benchmarks/retime.py`."""
+    from scipy.interpolate import CubicSpline
+
+    rng = np.random.default_rng(seed)
+    lo, hi = np.asarray(robot.q_min), np.asarray(robot.q_max)
+    mid, half = (lo + hi) / 2, 0.45 * (hi - lo)
+    s = np.linspace(0.0, 1.0, samples)
+    knots = np.linspace(0.0, 1.0, 8)
+    q = [CubicSpline(knots, mid + half * rng.uniform(-1, 1, (8, 7)))(s) for _ in range(count)]
+    return np.array(q), s
 
 
 def angle_error(a, b) -> np.ndarray:

@@ -12,21 +12,15 @@ from scipy.interpolate import CubicSpline
 
 import cobot_ik as ck
 
+import helpers
+
 ROBOT = ck.IIWA14
 QD_MAX = np.asarray(ROBOT.qd_max)
 QDD_MAX = np.full(7, 4.0)
 
 
 def spline_paths(count: int, samples: int, seed: int = 7) -> tuple[np.ndarray, np.ndarray]:
-    """`count` random C² paths through 8 waypoints inside the iiwa 14's limits (90% of each
-    range), sampled `samples` times on s in [0, 1]: `(q (count, samples, 7), s (samples,))`."""
-    rng = np.random.default_rng(seed)
-    lo, hi = np.asarray(ROBOT.q_min), np.asarray(ROBOT.q_max)
-    mid, half = (lo + hi) / 2, 0.45 * (hi - lo)
-    s = np.linspace(0.0, 1.0, samples)
-    knots = np.linspace(0.0, 1.0, 8)
-    q = [CubicSpline(knots, mid + half * rng.uniform(-1, 1, (8, 7)))(s) for _ in range(count)]
-    return np.array(q), s
+    return helpers.spline_paths(ROBOT, count, samples, seed)
 
 
 @pytest.fixture(scope="module")
