@@ -30,6 +30,7 @@ POSITION_COLUMNS = ("x", "y", "z")
 EULER_COLUMNS = ("phi", "theta", "psi")
 QUATERNION_COLUMNS = ("qw", "qx", "qy", "qz")
 TIME_COLUMN = "t"
+JOINT_COLUMNS = tuple(f"q{i}" for i in range(1, 8))
 _ZERO_QUATERNION = 1e-9
 
 
@@ -128,9 +129,12 @@ def _existing(path: str, formats: tuple[str, ...], what: str) -> tuple[Path, str
 # --- CSV ----------------------------------------------------------------------------------------
 
 
-def _csv_table(path: Path, required: tuple[str, ...]) -> tuple[dict[str, np.ndarray], np.ndarray]:
+def _csv_table(
+    path: Path, required: tuple[str, ...], columns=None
+) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """Columns `{name: (n,) float64}` of a CSV file (the named ones found in its header) and
-    the file line of each row."""
+    the file line of each row. `columns(path, names, required)` says which to read (default
+    `_orientation_columns`: `required` and a pose's orientation)."""
     try:
         text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as err:
@@ -140,11 +144,11 @@ def _csv_table(path: Path, required: tuple[str, ...]) -> tuple[dict[str, np.ndar
         raise InputError(f"{path}: empty file; a header line is needed ({', '.join(required)}).")
     header = lines[0][1]
     names = [h.strip().strip("\"'").strip().lower() for h in header.lstrip("#").split(",")]
-    known = (TIME_COLUMN, *POSITION_COLUMNS, *EULER_COLUMNS, *QUATERNION_COLUMNS)
+    known = (TIME_COLUMN, *POSITION_COLUMNS, *EULER_COLUMNS, *QUATERNION_COLUMNS, *JOINT_COLUMNS)
     for h in known:
         if names.count(h) > 1:
             raise InputError(f"{path}: column {h!r} appears twice in the header.")
-    wanted = _orientation_columns(path, names, required)
+    wanted = (columns or _orientation_columns)(path, names, required)
     usecols = [names.index(c) for c in wanted]
     rows = np.array([no for no, _ in lines[1:]], dtype=np.int64)
     body = [line for _, line in lines[1:]]
@@ -370,9 +374,6 @@ def read_path(path: str) -> tuple[np.ndarray, np.ndarray]:
     return t, T
 
 
-JOINT_COLUMNS = tuple(f"q{i}" for i in range(1, 8))
-
-
 def read_joint_path(path: str) -> tuple[np.ndarray | None, np.ndarray]:
     """A joint path: its parameter `(n,)` (the times `t` of a tracked trajectory; None where
     the file has none) and its samples `(n, 7)` rad, n >= 2, float64, checked: from an .npz
@@ -410,29 +411,15 @@ def read_joint_path(path: str) -> tuple[np.ndarray | None, np.ndarray]:
 
 
 def _joint_columns(p: Path) -> tuple[np.ndarray, np.ndarray | None]:
-    """q1..q7 `(n, 7)` and t `(n,)` (None without the column) of a .csv file."""
-    text = p.read_text(encoding="utf-8-sig", errors="replace")
-    lines = [line for line in text.splitlines() if line.strip()]
-    if not lines:
-        raise InputError(f"{p}: empty file; a header line is needed (t, q1..q7).")
-    names = [h.strip().strip("\"'").strip().lower() for h in lines[0].lstrip("#").split(",")]
-    missing = [c for c in JOINT_COLUMNS if c not in names]
+    """q1..q7 `(n, 7)` and t `(n,)` (None without the column) of a .csv file (`_csv_table`)."""
+    cols, _ = _csv_table(p, JOINT_COLUMNS, _time_and_joints)
+    q = np.stack([cols[c] for c in JOINT_COLUMNS], axis=-1)
+    return q, cols.get(TIME_COLUMN)
+
+
+def _time_and_joints(path: Path, names: list[str], required: tuple[str, ...]) -> tuple:
+    """The columns of a joint path: `required` (q1..q7), after t where the header has it."""
+    missing = [c for c in required if c not in names]
     if missing:
-        raise InputError(f"{p}: the header has no column {', '.join(missing)} (t, q1..q7).")
-    wanted = ([TIME_COLUMN] if TIME_COLUMN in names else []) + list(JOINT_COLUMNS)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            data = np.loadtxt(
-                lines[1:],
-                delimiter=",",
-                usecols=[names.index(c) for c in wanted],
-                ndmin=2,
-                comments=None,
-            )
-    except ValueError:
-        raise InputError(f"{p}: cannot read the rows as numbers.") from None
-    data = data.reshape((-1, len(wanted)))
-    if wanted[0] == TIME_COLUMN:
-        return data[:, 1:], data[:, 0]
-    return data, None
+        raise InputError(f"{path}: the header has no column {', '.join(missing)} (t, q1..q7).")
+    return ((TIME_COLUMN,) if TIME_COLUMN in names else ()) + required
