@@ -337,6 +337,51 @@ def test_hostile_sources_get_one_line_errors(tmp_path, monkeypatch):
         ck.Robot.from_mjcf(menagerie_style_mjcf())
 
 
+JOINT2 = 'lower="-2.09439510239" upper="2.09439510239"'
+
+
+@pytest.mark.parametrize(
+    "limits, message",
+    [
+        ('lower="nan" upper="2.09439510239"', "joint 'iiwa_joint_2' has lower=nan"),
+        ('lower="-2.09439510239" upper="inf"', "joint 'iiwa_joint_2' has upper=inf"),
+        ('lower="2.1" upper="-2.1"', "joint 'iiwa_joint_2' has lower=2.1 above upper=-2.1"),
+    ],
+)
+def test_a_urdfs_bad_joint_limits_are_refused_naming_the_joint(limits, message):
+    assert drake_style_urdf().count(JOINT2) == 3  # (joints 2, 4, 6: the first is changed)
+    with pytest.raises(ValueError, match=rf"^URDF text: {message}") as err:
+        ck.Robot.from_urdf(drake_style_urdf().replace(JOINT2, limits, 1))
+    assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("speed", ["-1.48", "nan"])
+def test_a_urdfs_negative_velocity_is_refused_not_read_as_none(speed):
+    text = drake_style_urdf().replace('velocity="1.7453292519943295"', f'velocity="{speed}"')
+    with pytest.raises(ValueError, match=rf"joint 'iiwa_joint_3' has velocity={speed}; it must"):
+        ck.Robot.from_urdf(text)
+    zero = drake_style_urdf().replace('velocity="1.7453292519943295"', 'velocity="0"')
+    assert ck.Robot.from_urdf(zero).qd_max[2] == np.inf  # (the exporters' "none given")
+
+
+@pytest.mark.parametrize("joint_range", ["2.0944 -2.0944", "nan 2.0944", "1 1"])
+def test_an_mjcfs_unusable_range_is_refused_not_read_as_unlimited(joint_range):
+    text = menagerie_style_mjcf().replace('range="-2.0944 2.0944"', f'range="{joint_range}"')
+    low, high = (float(x) for x in joint_range.split())
+    with pytest.raises(ValueError, match=rf"joint 'joint2' has range=\"{low:g} {high:g}\"; lower"):
+        ck.Robot.from_mjcf(text)
+    _, model, _ = _mjcf.compile_model(text)  # (MuJoCo's compiler: the joint left unlimited)
+    assert not model.jnt_limited[1] and model.jnt_limited[0]
+
+
+@pytest.mark.parametrize("source", ["", "  \n\t"])
+def test_empty_text_is_said_to_be_empty(source):
+    with pytest.raises(ValueError, match="the URDF source is empty"):
+        ck.Robot.from_urdf(source)
+    with pytest.raises(ValueError, match="the MJCF source is empty"):
+        ck.Robot.from_mjcf(source)
+
+
 def random_arms():
     rng = np.random.default_rng(3)
     for seed in range(4):

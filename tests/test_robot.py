@@ -116,6 +116,9 @@ def test_presets_keep_float64_precision():
         ({"d3": 0.0}, "d3"),
         ({"d5": -0.1}, "d5"),
         ({"d1": np.nan}, "d1"),
+        ({"d3": 1e-300}, "d3"),  # too small for the closed form's squares (NaN joint angles)
+        ({"d7": 1e-7}, "d7"),
+        ({"d5": 1e30}, "d5"),
         ({"q_min": np.full(7, 1.0), "q_max": np.zeros(7)}, "q_min"),
         ({"q_min": np.zeros(6)}, "q_min"),
         ({"sign": np.full(7, 2.0)}, "sign"),
@@ -140,6 +143,20 @@ def test_bad_robot_raises_naming_the_field(changes, field):
     with pytest.raises(ValueError, match=field) as err:
         ck.PAPER_ARM.replace(**changes)
     assert "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+@pytest.mark.parametrize("length", [ck.robot.LENGTHS[0], 1e-3, ck.robot.LENGTHS[1]])
+def test_ik_and_solve_are_finite_for_the_smallest_and_largest_arms(length, dtype):
+    robot = ck.IIWA14.replace(d1=length, d3=length, d5=length, d7=length)
+    q = np.array([0.3, 0.8, -0.4, -1.2, 0.5, 0.9, -0.2], dtype)
+    T = np.asarray(ck.fk(robot, q))
+    for pose in (T, np.eye(4, dtype=dtype)):  # reachable; out of reach (or singular)
+        for sol in (ck.ik(robot, pose, 0.3), ck.solve(robot, pose)):
+            assert np.all(np.isfinite(np.asarray(sol.q)))
+    reached = ck.fk(robot, ck.solve(robot, T).q)
+    scale = np.finfo(dtype).eps ** 0.5 if dtype == np.float32 else 1e-9
+    np.testing.assert_allclose(reached[:3, 3] / length, T[:3, 3] / length, atol=scale)
 
 
 def test_a_robots_numbers_are_its_own_and_read_only():

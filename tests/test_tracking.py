@@ -275,3 +275,11 @@ def test_the_wrist_branch_stays_continuous_through_the_wrist_singularity():
     assert float(jnp.abs(ck.fk(robot, res.q) - reference).max()) < 1e-9
     s_fine = 0.5 - 0.5 * np.cos(np.pi * np.asarray(res.t))
     np.testing.assert_allclose(res.q[:, 5], 0.4 - 0.8 * s_fine, atol=1e-4)
+
+
+@pytest.mark.parametrize("term", [ck.JointLimitAvoidance, ck.ManipulabilityIncrease])
+@pytest.mark.parametrize("gain", [float("nan"), float("inf"), "1", None, True])
+def test_null_space_terms_refuse_a_gain_that_is_no_finite_number(term, gain):
+    with pytest.raises(ValueError, match=rf"^{term.__name__}.gain must be a finite number") as err:
+        term(gain)
+    assert "\n" not in str(err.value)

@@ -177,3 +177,41 @@ def test_frame_rate_is_the_time_derivative_of_the_pose(line, kind):
         for k in (0, -1):
             assert float(jnp.abs(matrix(rot_dot)[k]).max()) == 0.0
             assert float(jnp.abs(jnp.stack(p_dot, -1)[k]).max()) == 0.0
+
+
+Z = np.zeros(3)
+SHAPE = r"LinePath.p_start must have shape \(\.\.\., 3\)"
+
+
+@pytest.mark.parametrize(
+    "make, message",
+    [
+        (lambda: LinePath(Z, Z + 0.1, Z, Z, 0.0), r"LinePath.duration must be positive"),
+        (
+            lambda: LinePath(np.zeros(2), Z, Z, Z, 1.0),
+            r"LinePath.p_start must have shape \(\.\.\., 3\)",
+        ),
+        (
+            lambda: LinePath(np.zeros(5), Z, Z, Z, 1.0),
+            r"LinePath.p_start must have shape \(\.\.\., 3\)",
+        ),
+        (lambda: LinePath(Z, Z, Z * np.nan, Z, 1.0), r"LinePath.euler_start must be finite"),
+        (lambda: ArcPath(Z, Z + 0.1, [0.2, 0.0, 0.1], Z, Z, -1.0), r"ArcPath.duration must be"),
+        (lambda: ArcPath(Z, Z, Z, Z, np.zeros((2, 4)), 1.0), r"ArcPath.euler_end must have shape"),
+    ],
+)
+def test_paths_refuse_bad_numbers_and_shapes_when_made(make, message):
+    with pytest.raises(ValueError, match=message) as err:
+        make()
+    assert "\n" not in str(err.value)
+
+
+def test_paths_take_lists_and_are_rebuilt_by_jax_unchecked():
+    listed = LinePath([0.4, -0.2, 0.3], [0.3, 0.25, 0.45], [0, 0, 0], [0, 0, 1.0], 2)
+    arrays = LinePath(*(np.asarray(x, float) for x in ([0.4, -0.2, 0.3], [0.3, 0.25, 0.45])),
+                      Z, np.array([0, 0, 1.0]), 2)  # fmt: skip
+    np.testing.assert_array_equal(listed.pose(0.7), arrays.pose(0.7))
+    # under jit and vmap the fields are tracers: the values are not checked there
+    poses = jax.vmap(lambda d: arrays.replace(duration=d).pose(0.5))(jnp.array([1.0, 2.0]))
+    np.testing.assert_allclose(poses[1], arrays.replace(duration=2.0).pose(0.5), atol=1e-15)
+    assert np.all(np.isfinite(jax.jit(lambda p: p.pose(0.3))(arrays)))

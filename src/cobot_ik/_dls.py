@@ -110,6 +110,14 @@ def wrist_angles(robot: Robot, frame4, rot7, previous, tiny):
     return tuple(sign[..., i] * (a - offset[..., i]) for i, a in enumerate((a5, a6, a7)))
 
 
+def _check_gain(term) -> None:
+    """A null-space term's `gain` must be a finite real number (a `ValueError` naming it)."""
+    gain = term.gain
+    real = isinstance(gain, int | float | np.integer | np.floating) and not isinstance(gain, bool)
+    if not (real and np.isfinite(gain)):
+        raise ValueError(f"{type(term).__name__}.gain must be a finite number, got {gain!r}.")
+
+
 @dataclasses.dataclass(frozen=True)
 class JointLimitAvoidance:
     """Null-space term `z0 = -gain ∇H(q)` for q1..q4, with the joint-limit cost (Liégeois)
@@ -121,6 +129,9 @@ class JointLimitAvoidance:
     """
 
     gain: float = 1.0
+
+    def __post_init__(self) -> None:
+        _check_gain(self)
 
     def __call__(self, robot: Robot, q: jax.Array) -> jax.Array:
         mid = 0.5 * (robot.q_min + robot.q_max)[..., :4]
@@ -135,6 +146,9 @@ class ManipulabilityIncrease:
     """
 
     gain: float = 1.0
+
+    def __post_init__(self) -> None:
+        _check_gain(self)
 
     def __call__(self, robot: Robot, q: jax.Array) -> jax.Array:
         def total(qp):  # the batch elements are independent: the gradient of the sum is theirs

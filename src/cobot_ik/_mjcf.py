@@ -99,7 +99,7 @@ def read_mjcf(source, tip: str | None = None):
     else:
         b = bodies.index(tip)
         T[:3, :3], T[:3, 3] = data.xmat[b].reshape(3, 3), data.xpos[b]
-    ranges = [model.jnt_range[j] if model.jnt_limited[j] else (-np.pi, np.pi) for j in joints]
+    ranges = [_range(model, j, name(obj.mjOBJ_JOINT, j), where) for j in joints]
     chain = Chain(
         names=tuple(name(obj.mjOBJ_JOINT, j) for j in joints),
         axes=np.array([data.xaxis[j] for j in joints], dtype=np.float64).reshape(-1, 3),
@@ -113,6 +113,23 @@ def read_mjcf(source, tip: str | None = None):
     )
     # (the names buffer starts with the model's name: MuJoCo's "MuJoCo Model" where none given)
     return chain, bytes(model.names).split(b"\0", 1)[0].decode() or "mjcf"
+
+
+def _range(model, j: int, name: str, where: str) -> tuple[float, float]:
+    """Joint `j`'s limits (rad): its range where limited, else ±π. A range given but unusable
+    (lower ≥ upper, or not a number) is refused: MuJoCo's compiler refuses it where the joint is
+    `limited="true"`, but under `autolimits` it leaves the joint unlimited without a word, which
+    is seldom what the file meant."""
+    low, high = (float(x) for x in model.jnt_range[j])
+    if model.jnt_limited[j]:
+        return low, high
+    if (low, high) != (0.0, 0.0) and not low < high:
+        raise ValueError(
+            f'{where}: joint {name!r} has range="{low:g} {high:g}"; lower must be below upper'
+            " (MuJoCo leaves such a joint unlimited under autolimits; give no range for an"
+            " unlimited joint)."
+        )
+    return -np.pi, np.pi
 
 
 def _frame(T: np.ndarray) -> str:

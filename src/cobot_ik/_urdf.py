@@ -27,6 +27,8 @@ def open_source(source, kind: str, extra: str, module: str):
         raise ImportError(
             f"reading {kind} files needs the {module} package: pip install 'cobot-ik[{extra}]'"
         ) from err
+    if isinstance(source, str) and not source.strip():
+        raise ValueError(f"the {kind} source is empty: give a file's path or its text.")
     if isinstance(source, str) and source.lstrip().startswith("<"):
         return source, None, parser
     if not isinstance(source, str | os.PathLike):
@@ -93,17 +95,13 @@ def read_urdf(source, tip_link: str | None = None, base_link: str | None = None)
         axis = np.asarray(j.axis if j.axis is not None else (1.0, 0.0, 0.0), dtype=np.float64)
         if not np.all(np.isfinite(axis)) or np.linalg.norm(axis) == 0:
             raise ValueError(f"{where}: joint {j.name!r} has no axis ({axis}).")
-        limit = j.limit
-        lower = getattr(limit, "lower", None) if j.type == "revolute" else None
-        upper = getattr(limit, "upper", None) if j.type == "revolute" else None
-        speed = getattr(limit, "velocity", None)
+        lower, upper, speed = _limits(j, where)
         names.append(j.name)
         axes.append(T[:3, :3] @ (axis / np.linalg.norm(axis)))
         anchors.append(T[:3, 3].copy())
-        q_min.append(-np.pi if lower is None else float(lower))
-        q_max.append(np.pi if upper is None else float(upper))
-        # (velocity="0" is the exporters' placeholder for none given)
-        qd_max.append(np.inf if speed is None or float(speed) <= 0 else float(speed))
+        q_min.append(lower)
+        q_max.append(upper)
+        qd_max.append(speed)
     chain = Chain(
         names=tuple(names),
         axes=np.reshape(axes, (-1, 3)),
@@ -116,6 +114,37 @@ def read_urdf(source, tip_link: str | None = None, base_link: str | None = None)
         tip_name=tip,
     )
     return chain, urdf.robot.name or (path.stem if path else "urdf")
+
+
+def _limits(joint, where: str) -> tuple[float, float, float]:
+    """`(lower, upper, velocity)` of a revolute or continuous joint, rad and rad/s: a
+    continuous joint's and absent limits ±π, a velocity absent or 0 (the exporters'
+    placeholder for none given) inf. Limits that are not numbers, infinite, or the wrong way
+    round, and a negative velocity, are refused naming the joint."""
+    limit = joint.limit
+    bounds = []
+    for key, none in (("lower", -np.pi), ("upper", np.pi)):
+        value = getattr(limit, key, None) if joint.type == "revolute" else None
+        value = none if value is None else float(value)
+        if not np.isfinite(value):
+            raise ValueError(
+                f"{where}: joint {joint.name!r} has {key}={value}; a revolute joint's limits must"
+                ' be finite (rad; a joint without limits is type="continuous").'
+            )
+        bounds.append(value)
+    if bounds[0] > bounds[1]:
+        raise ValueError(
+            f"{where}: joint {joint.name!r} has lower={bounds[0]:g} above upper={bounds[1]:g}"
+            " (rad)."
+        )
+    speed = getattr(limit, "velocity", None)
+    speed = 0.0 if speed is None else float(speed)
+    if not speed >= 0:  # (NaN too)
+        raise ValueError(
+            f"{where}: joint {joint.name!r} has velocity={speed:g}; it must be ≥ 0 (rad/s; 0 or"
+            " none given: no limit)."
+        )
+    return bounds[0], bounds[1], np.inf if speed == 0 else speed
 
 
 def rpy(R: np.ndarray) -> tuple[float, float, float]:

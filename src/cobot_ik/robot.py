@@ -42,6 +42,11 @@ FIELD_SHAPES = {
 """The fields of a `Robot` that are pytree leaves, in their order, and their shapes (without
 batch axes); `name` is static."""
 ARRAY_FIELDS = tuple(FIELD_SHAPES)
+LENGTHS = (1e-6, 1e6)
+"""m: the range of a link length (`d1`, `d3`, `d5`, `d7`). Outside it the closed form's squares
+and products of lengths leave float32's range (1e-30 m or 1e30 m: NaN joint angles), and no arm
+is a micrometre or a thousand kilometres long; within it `ik` and `solve` are finite in float32
+and float64 (tests/test_robot.py)."""
 LIMIT_UNITS = {"qd_max": "rad/s", "qdd_max": "rad/s²"}
 """The fields of per-joint rate limits (each > 0, inf for no limit; robot files take inf for
 them only) and their units."""
@@ -52,10 +57,10 @@ class Robot:
     """A 7-DOF SRS arm without offsets, as a pytree (every field but `name` is a leaf).
 
     Args:
-        d1: shoulder height, base to O2 (m), > 0.
-        d3: upper-arm length, O2 to the elbow O3 (m), > 0.
-        d5: forearm length, O3 to the wrist centre O5 (m), > 0.
-        d7: wrist centre O5 to the flange O7 (m), > 0.
+        d1: shoulder height, base to O2 (m).
+        d3: upper-arm length, O2 to the elbow O3 (m).
+        d5: forearm length, O3 to the wrist centre O5 (m).
+        d7: wrist centre O5 to the flange O7 (m). Each length within `LENGTHS`, 1e-6 to 1e6 m.
         q_min, q_max: joint limits, shape `(7,)`, rad, in the robot's convention.
             Default ±π (no limits).
         sign, offset: shape `(7,)`; `theta_dh = sign * q + offset` maps the robot's joint
@@ -221,8 +226,11 @@ def _check_field(field: str, value: np.ndarray) -> None:
         return
     if not np.all(np.isfinite(value)):
         raise ValueError(f"Robot field {field!r} must be finite, got {value}.")
-    if field in ("d1", "d3", "d5", "d7") and np.any(value <= 0):
-        raise ValueError(f"Robot link length {field!r} must be positive (m), got {value}.")
+    low, high = LENGTHS
+    if field in ("d1", "d3", "d5", "d7") and not np.all((value >= low) & (value <= high)):
+        raise ValueError(
+            f"Robot link length {field!r} must be between {low:g} and {high:g} m, got {value}."
+        )
     if field == "sign" and not np.all(np.abs(np.abs(value) - 1) == 0):
         raise ValueError(f"Robot field 'sign' must hold only +1 or -1, got {value}.")
     if field in ("base", "tool"):

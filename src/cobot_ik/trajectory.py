@@ -175,7 +175,20 @@ def cut_paths(path, start: int, stop: int):
 class Path:
     """An optional base class of paths (see the module doc for the protocol): `replace`, and
     `frame` and `frame_rate` by autodiff of `pose`. A subclass is a frozen dataclass with a
-    `pose(t)` method, a `duration` field and a `core_ndims` class attribute."""
+    `pose(t)` method, a `duration` field and a `core_ndims` class attribute; its fields are
+    checked when it is made from numbers (`check_path`: shapes, finite values, a positive
+    duration), so that a bad path is refused by its constructor, not by its first use."""
+
+    def __post_init__(self) -> None:
+        if not dataclasses.is_dataclass(self):
+            return
+        fields = [f.name for f in dataclasses.fields(self) if f.init]
+        if not all(_checks.is_numeric(getattr(self, f)) for f in fields):
+            return  # (JAX rebuilding it from tracers or placeholders)
+        for f in fields:  # (lists of numbers as arrays, which the fields' users index)
+            if isinstance(getattr(self, f), list | tuple):
+                object.__setattr__(self, f, np.asarray(getattr(self, f), dtype=float))
+        check_path(self)
 
     core_ndims: ClassVar[dict[str, int]]  # each field's number of trailing (non-batch) axes
 
