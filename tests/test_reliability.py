@@ -35,6 +35,12 @@ SWITCH = textwrap.dedent(
             np.testing.assert_allclose(np.asarray(ck.fk(robot, sol.q)), np.asarray(T), atol=1e-5)
         res = ck.track(ck.PAPER_ARM, ck.paper.rectilinear().path, steps=5)
         assert res.q.dtype == dtype and np.all(np.isfinite(np.asarray(res.q)))
+        # the closed form's limit roots, and the retiming's derivative: index constants
+        assert bool(ck.solve(ck.IIWA14, T, None).ok)
+        path = np.asarray(res.q, dtype)[::2]
+        speed = lambda p: ck.retime(ck.IIWA14, p, qdd_max=np.full(7, 4.0)).duration  # noqa: E731
+        duration, slope = jax.jvp(speed, (path,), (np.ones_like(path),))
+        assert duration.dtype == dtype and np.isfinite(float(slope))
         return np.asarray(res.q, np.float64)
 
     first = every_preset(np.float32)
@@ -51,8 +57,9 @@ SWITCH = textwrap.dedent(
 
 def test_switching_x64_after_track_keeps_every_preset_working():
     # A process that tracks in float32, then switches to float64 (as `cobot_ik.cli.main`
-    # does) and back: fk, ik and track on the presets keep working in the precision in force
-    # (a robot compiled into `track` as constants was lowered as it was before the switch).
+    # does) and back: fk, ik, track, solve and retime's derivative keep working in the
+    # precision in force (a robot compiled into `track` as constants was lowered as it was
+    # before the switch; JAX kept NumPy index constants converted to int32).
     env = dict(os.environ)  # (the run's compilation cache, see conftest.py)
     env.pop("JAX_ENABLE_X64", None)
     res = subprocess.run(

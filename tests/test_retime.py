@@ -153,11 +153,15 @@ def test_the_robots_limits_are_the_default():
     assert np.all(np.asarray(c.duration) < np.asarray(a.duration))
 
 
-def test_a_path_that_does_not_move_takes_no_time():
-    q = np.broadcast_to(SMALL_Q[0, :1], (201, 7))
-    r = ck.retime(ROBOT, q, s=SMALL_S, qdd_max=QDD_MAX)
-    assert bool(r.ok) and float(r.duration) < 1e-9
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_a_path_that_does_not_move_takes_no_time_and_has_zero_gradient(dtype):
+    q = np.broadcast_to(SMALL_Q[0, :1], (201, 7)).astype(dtype)
+    r = ck.retime(ROBOT, q, s=SMALL_S.astype(dtype), qdd_max=QDD_MAX)
+    assert bool(r.ok) and r.duration.dtype == dtype and float(r.duration) < 1e-5
     assert np.all(np.asarray(r.qd) == 0)
+    # its derivative: 0, not NaN (float32's cap on ṡ² keeps 1 / ṡ²'s derivative finite)
+    grad = jax.grad(lambda q: ck.retime(ROBOT, q, s=SMALL_S, qdd_max=QDD_MAX).duration)(q)
+    assert np.all(np.asarray(grad) == 0)
 
 
 def test_a_zero_limit_on_a_joint_that_moves_is_infeasible():

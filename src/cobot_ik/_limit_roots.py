@@ -38,7 +38,9 @@ def _roots(a, b, c, tiny):
     return theta, exists, (s, co)
 
 
-# The twelve limit equations: joint (DH index) and limit (0: q_min, 1: q_max) of each.
+# The twelve limit equations: joint (DH index) and limit (0: q_min, 1: q_max) of each. (An
+# index is a list made at each trace: JAX 0.10 keeps a module-level NumPy index array's
+# conversion across a switch of jax_enable_x64, after which the program fails to lower.)
 _EQUATION_JOINT = np.array([0, 0, 2, 2, 4, 4, 6, 6, 1, 1, 5, 5])
 _EQUATION_LIMIT = np.array([0, 1] * 6)
 _TANGENT_EQUATIONS = 8  # the first eight are of tangent type, the last four of cosine type
@@ -65,7 +67,7 @@ def limit_roots(robot: Robot, k: Coefficients) -> tuple[jax.Array, jax.Array]:
     column = (-1,) + (1,) * ndim
 
     def field(x):  # (12, ...), the robot's batch axes (if any) aligned with the poses'
-        x = jnp.moveaxis(x[..., _EQUATION_JOINT], -1, 0)
+        x = jnp.moveaxis(x[..., _EQUATION_JOINT.tolist()], -1, 0)
         return x.reshape((12,) + (1,) * (ndim - x.ndim + 1) + x.shape[1:])
 
     lower = (_EQUATION_LIMIT == 0).reshape(column)

@@ -30,7 +30,7 @@ profile is then the greedy forward loop that takes the largest allowed `u` at ea
 
 Unbounded limits (inf), a vanishing `q'` and `Δ` of any size give unbounded or empty intervals
 by `where`, never a division by zero or NaN (and finite derivatives); `x` is capped at
-`X_MAX` where nothing bounds it.
+`x_max(dtype)` where nothing bounds it.
 """
 
 from __future__ import annotations
@@ -40,7 +40,18 @@ import jax.numpy as jnp
 import numpy as np
 
 X_MAX = 1e30
-"""The cap on `x = ṡ²` where no limit binds (a path that does not move, or no finite limit)."""
+"""The cap on `x = ṡ²` where no limit binds (a path that does not move, or no finite limit),
+in float64; float32 takes `X_MAX_32`."""
+
+X_MAX_32 = 1e12
+"""`X_MAX` of float32: the derivative of `x = 1 / w` is `-dw / w²`, and with `w = 1 / X_MAX`
+`w²` must stay a normal float32 (1e-60 is 0 there, and a path at rest got a NaN gradient)."""
+
+
+def x_max(dtype) -> float:
+    """The cap on `x` in `dtype` (`X_MAX`, `X_MAX_32`)."""
+    return X_MAX if jnp.finfo(dtype).bits > 32 else X_MAX_32
+
 
 SMALLEST_LIMIT = 1e-9
 """rad/s²: an acceleration limit of 0 is taken as this (the bands stay finite)."""
@@ -66,7 +77,7 @@ def _bands(dq0, ddq0, dq1, ddq1, d, qdd_max):
 def limit_x(dq, ddq, delta, qd_max, qdd_max) -> jax.Array:
     """`(N + 1, B)` the largest `x_i` from which some `u_i` meets every acceleration band of
     the interval `[s_i, s_(i+1)]` and the velocity bound `x_i ≤ (qd_max_j / q'_ij)²`, at most
-    `X_MAX` (0 is always allowed: u = 0).
+    `x_max` (0 is always allowed: u = 0).
 
     Two bands meet at `x` when `|β_j α_k - β_k α_j| x ≤ α_j + α_k`, and a band with `α = 0`
     alone bounds `|β| x ≤ 1`: the bound is `1 / max(ratios)` over the 91 pairs, the velocity
@@ -113,11 +124,11 @@ def _limit_rows(dq0, ddq0, dq1, ddq1, d, qd_max, qdd_max):
 
 @jax.custom_jvp
 def _pair_bound(alpha, beta):
-    """`max(1 / X_MAX, max_k |β_k| where α_k = 0, max_(j<k) |β_j α_k - β_k α_j| / (α_j + α_k))`
+    """`max(1 / x_max, max_k |β_k| where α_k = 0, max_(j<k) |β_j α_k - β_k α_j| / (α_j + α_k))`
     `(r, B)` over the 14 bands `(r, 14, B)`: one elementwise chain, a fused loop (a stacked
     `(r, 14, 14, B)` reduction ran 5x slower). Differentiated through the active pair alone:
     the derivative of the chain compiled for 85 s."""
-    worst = jnp.full(alpha[:, 0].shape, 1 / X_MAX, alpha.dtype)
+    worst = jnp.full(alpha[:, 0].shape, 1 / x_max(alpha.dtype), alpha.dtype)
     for j in range(alpha.shape[1]):
         worst = jnp.maximum(worst, jnp.where(alpha[:, j] == 0, jnp.abs(beta[:, j]), 0.0))
         for k in range(j + 1, alpha.shape[1]):
@@ -129,16 +140,19 @@ def _pair_bound(alpha, beta):
 
 _J, _K = np.triu_indices(14, 1)  # the 91 pairs, then each band alone (j = k)
 _J, _K = np.concatenate([_J, np.arange(14)]), np.concatenate([_K, np.arange(14)])
+# (Indices as lists made at each trace: JAX 0.10 keeps a module-level NumPy index array's
+# conversion across a switch of jax_enable_x64, after which the program fails to lower.)
 
 
 @_pair_bound.defjvp
 def _pair_bound_jvp(primals, tangents):
     """The tangent of the active term: the pairs' and bands' values stacked, `(r, 105, B)`,
-    their argmax, and the derivative of that one (0 where the floor `1 / X_MAX` holds)."""
+    their argmax, and the derivative of that one (0 where the floor `1 / x_max` holds)."""
     alpha, beta = primals
     d_alpha, d_beta = tangents
     worst = _pair_bound(alpha, beta)
-    aj, ak, bj, bk = alpha[:, _J], alpha[:, _K], beta[:, _J], beta[:, _K]
+    J, K = _J.tolist(), _K.tolist()
+    aj, ak, bj, bk = alpha[:, J], alpha[:, K], beta[:, J], beta[:, K]
     pair = _J != _K
     room = jnp.where(pair[:, None], aj + ak, 1.0)
     cross = jnp.where(pair[:, None], bj * ak - bk * aj, bj)
@@ -146,15 +160,15 @@ def _pair_bound_jvp(primals, tangents):
     value = jnp.where(usable, jnp.abs(cross) / jnp.where(room > 0, room, 1.0), 0.0)
     best = jnp.argmax(value, axis=1)[:, None]
     take = lambda x: jnp.take_along_axis(x, best, axis=1)[:, 0]  # noqa: E731
-    daj, dak = take(d_alpha[:, _J]), take(d_alpha[:, _K])
-    dbj, dbk = take(d_beta[:, _J]), take(d_beta[:, _K])
+    daj, dak = take(d_alpha[:, J]), take(d_alpha[:, K])
+    dbj, dbk = take(d_beta[:, J]), take(d_beta[:, K])
     aj, ak, bj, bk = take(aj), take(ak), take(bj), take(bk)
     is_pair = take(jnp.broadcast_to(pair[:, None], value.shape))
     room, sign = take(room), jnp.sign(take(cross))
     safe = jnp.where(room > 0, room, 1.0)
     d_pair = (sign * (dbj * ak + bj * dak - dbk * aj - bk * daj) - worst * (daj + dak)) / safe
     tangent = jnp.where(is_pair, d_pair, sign * dbj)
-    return worst, jnp.where(worst > 1 / X_MAX, tangent, 0.0)
+    return worst, jnp.where(worst > 1 / x_max(worst.dtype), tangent, 0.0)
 
 
 def slack(x):
