@@ -2,6 +2,7 @@
 
 import dataclasses
 import os
+import pathlib
 import re
 import signal
 import stat
@@ -266,7 +267,10 @@ def test_version_and_every_command_has_a_description(capsys):
     with pytest.raises(SystemExit) as exit:
         main(["--version"])
     assert exit.value.code == 0 and capsys.readouterr().out.strip() == f"cobot-ik {ck.__version__}"
-    for command in ("solve", "track", "demo"):
+    changelog = (pathlib.Path(__file__).parents[1] / "CHANGELOG.md").read_text()
+    released = re.findall(r"^## \[(\d+\.\d+\.\d+)\] - \d{4}-\d\d-\d\d$", changelog, re.M)
+    assert released and released[0] == ck.__version__  # the newest release is the version
+    for command in ("solve", "track", "retime", "demo"):
         with pytest.raises(SystemExit):
             main([command, "--help"])
         text = capsys.readouterr().out

@@ -53,4 +53,5 @@ from .trajectory import Path as Path
 from .trajectory import SampledPath as SampledPath
 from .trajectory import motion_law as motion_law
 
-__version__ = "0.1.0"
+__version__ = "0.4.0"
+"""The version (CHANGELOG.md lists what each brought); `cobot-ik --version` prints it."""
