@@ -3,7 +3,7 @@ PYTHON ?= python3
 VENV   := .venv
 BIN    := $(VENV)/bin
 
-.PHONY: demo test bench peers lint clean
+.PHONY: demo test bench peers lint docs clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -18,6 +18,10 @@ $(VENV)/.installed-dev: $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[dev]"
 	touch $@ $(VENV)/.installed
 
+$(VENV)/.installed-docs: $(BIN)/python pyproject.toml
+	$(BIN)/python -m pip install --quiet -e ".[docs]"
+	touch $@ $(VENV)/.installed
+
 demo: $(VENV)/.installed
 	$(BIN)/cobot-ik demo --out figures
 
@@ -30,6 +34,12 @@ lint: $(VENV)/.installed-dev
 # first (--no-loadscope-reorder keeps the order of tests/conftest.py).
 test: lint
 	$(BIN)/python -m pytest -n 2 --dist loadfile --no-loadscope-reorder
+
+# The documentation site, from the docstrings, the pages of docs/ and the executed notebooks
+# (not run again), into site/ (myst-nb puts the notebooks' outputs in jupyter_execute/). Every
+# Sphinx warning is an error; -E reads every page anew, so that none of their warnings is skipped.
+docs: $(VENV)/.installed-docs
+	$(BIN)/sphinx-build -E -W --keep-going -b html docs site
 
 # The benchmark suite: writes benchmarks/results.json, results.md and throughput.png (about
 # 25 minutes on 2 cores; `$(BIN)/python benchmarks/run.py --quick` is a smoke run). With the

@@ -33,14 +33,15 @@ class RetimeStatus(enum.IntFlag):
 
     Failures (`ok` is False; the path is then reported at rest at its start: `sd`, `qd`, `qdd`
     zero, `t[1:]` and `duration` inf):
-        INVALID_INPUT: samples or `s` not finite, `s` not strictly increasing, a limit negative
-            or NaN, a start or end speed negative or not finite, or no finite limit on any joint
-            (only detected under `jit`; outside it such input raises `ValueError`).
-        START_SPEED: the start speed is above what the limits allow at the first sample.
-        END_SPEED: the end speed is above what the limits allow at the last sample.
-        INFEASIBLE: no timing within the limits reaches the end: the path must stand still
-            over an interval (a zero limit on a joint that moves), or the end speed cannot be
-            reached from the start.
+
+    - INVALID_INPUT: samples or `s` not finite, `s` not strictly increasing, a limit negative
+      or NaN, a start or end speed negative or not finite, or no finite limit on any joint
+      (only detected under `jit`; outside it such input raises `ValueError`).
+    - START_SPEED: the start speed is above what the limits allow at the first sample.
+    - END_SPEED: the end speed is above what the limits allow at the last sample.
+    - INFEASIBLE: no timing within the limits reaches the end: the path must stand still
+      over an interval (a zero limit on a joint that moves), or the end speed cannot be
+      reached from the start.
     """
 
     OK = 0

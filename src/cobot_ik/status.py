@@ -15,27 +15,29 @@ class Status(enum.IntFlag):
     """Bit flags of `IKSolution.status` (an int32 array; combine and test with `&`).
 
     Failures (`ok` is False):
-        UNREACHABLE_FAR: the wrist centre is farther than `d3 + d5` from the shoulder; `q`
-            stretches the arm towards it.
-        UNREACHABLE_NEAR: the wrist centre is nearer than `|d3 - d5|` to the shoulder; `q`
-            folds the arm, pointing the wrist centre towards it.
-        OUTSIDE_LIMITS: some joint of `q` is outside `[q_min, q_max]`.
-        INVALID_INPUT: the pose or the swivel angle held NaN or inf, or a swivel angle beyond
-            ±1e5 rad (`_math.ANGLE_RANGE`; then `q` is the solution for the identity pose), or
-            the rotation block was not orthonormal, or the branch was outside 0..7 (only
-            detected under `jit`; outside it such input raises `ValueError`).
-        NO_FEASIBLE_SOLUTION: (`solve`) no branch and no swivel angle reaches the pose inside
-            the limits.
+
+    - UNREACHABLE_FAR: the wrist centre is farther than `d3 + d5` from the shoulder; `q`
+      stretches the arm towards it.
+    - UNREACHABLE_NEAR: the wrist centre is nearer than `|d3 - d5|` to the shoulder; `q`
+      folds the arm, pointing the wrist centre towards it.
+    - OUTSIDE_LIMITS: some joint of `q` is outside `[q_min, q_max]`.
+    - INVALID_INPUT: the pose or the swivel angle held NaN or inf, or a swivel angle beyond
+      ±1e5 rad (`_math.ANGLE_RANGE`; then `q` is the solution for the identity pose), or
+      the rotation block was not orthonormal, or the branch was outside 0..7 (only
+      detected under `jit`; outside it such input raises `ValueError`).
+    - NO_FEASIBLE_SOLUTION: (`solve`) no branch and no swivel angle reaches the pose inside
+      the limits.
 
     Singularities (informational; `q` is exact, but not unique, and ill-conditioned nearby). A
     flag is set when the relevant sine is below `sqrt(eps)` of the dtype (1.5e-8 in float64;
     `16 sqrt(eps)` for the elbow, whose sine is read from a cosine):
-        SHOULDER_SINGULAR: the wrist centre lies on the z0 axis; the reference `n1` of the
-            swivel angle is undefined and continued by `-y0` (see `ik`).
-        ELBOW_SINGULAR: the arm is stretched or folded (`sin q4 = 0`).
-        WRIST_SINGULAR: `sin q6 = 0`; only `q5 + q7` (or `q5 - q7`) is defined.
-        ELBOW_ON_AXIS: the elbow lies on the z0 axis (`sin q2 = 0`, eq. 11); only `q1 ± q3`
-            is defined.
+
+    - SHOULDER_SINGULAR: the wrist centre lies on the z0 axis; the reference `n1` of the
+      swivel angle is undefined and continued by `-y0` (see `ik`).
+    - ELBOW_SINGULAR: the arm is stretched or folded (`sin q4 = 0`).
+    - WRIST_SINGULAR: `sin q6 = 0`; only `q5 + q7` (or `q5 - q7`) is defined.
+    - ELBOW_ON_AXIS: the elbow lies on the z0 axis (`sin q2 = 0`, eq. 11); only `q1 ± q3`
+      is defined.
     """
 
     OK = 0

@@ -96,8 +96,8 @@ class TrackResult(NamedTuple):
         t: `(n,)` times, s, from 0 to the duration inclusive.
         q: `(..., n, 7)` joint angles, rad, robot convention, continuous in time (not wrapped).
         qd: `(..., n, 7)` joint velocities, rad/s.
-        wrist_error: `(..., n)` |r5_d - r5|, m.
-        position_error: `(..., n)` |p_d - p| of the tool, m.
+        wrist_error: `(..., n)` `|r5_d - r5|`, m.
+        position_error: `(..., n)` `|p_d - p|` of the tool, m.
         rotation_error: `(..., n)` geodesic angle between the desired and the reached tool
             orientation, rad.
         manipulability: `(..., n)` w = sqrt(det(J5 J5ᵀ)), m³.

@@ -54,7 +54,7 @@ def joint_terms(objective, robot: Robot, joints: list) -> list | None:
     for an objective that is not such a sum.
 
     An objective is separable when it has a `joint_terms(robot, joints)` method returning the
-    list (`limit_cost`, `LimitBarrier`, `Nearest`, and `WeightedSum`s of them; a user's
+    list (`limit_cost`, `LimitBarrier`, `Nearest`, and a `WeightedSum` of them; a user's
     objective may add one). The search over swivel angles then costs every joint's two values
     over the eight branches once, instead of every branch's seven (see `_search`).
     """

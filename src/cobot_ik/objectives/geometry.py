@@ -231,7 +231,7 @@ class ElbowPreference:
 
     i.e. `1 - cos` of the angle between `direction` and the unit vector from the shoulder-wrist
     line to the elbow, up to the regulariser δ (relative change below `δ² / (2 |e|²)`, 5e-7 for
-    |e| = 1 mm). Where the elbow lies on that line (`e = 0`: elbow stretched, sin t4 = 0) the
+    `|e|` = 1 mm). Where the elbow lies on that line (`e = 0`: elbow stretched, sin t4 = 0) the
     direction is undefined and the cost is 1 (the value halfway between "towards" (0) and
     "away" (2)), approached continuously; the gradient is bounded by about 1/δ. A zero
     `direction` gives 1 everywhere; `w = 0` is taken as `e = u`.
