@@ -5,6 +5,7 @@ from . import descriptions as descriptions
 from . import objectives as objectives
 from . import paper as paper
 from . import view as view
+from ._version import __version__ as __version__
 from .analytic import branch_of as branch_of
 from .analytic import ik as ik
 from .analytic import ik_all as ik_all
@@ -52,6 +53,3 @@ from .trajectory import LinePath as LinePath
 from .trajectory import Path as Path
 from .trajectory import SampledPath as SampledPath
 from .trajectory import motion_law as motion_law
-
-__version__ = "0.4.0"
-"""The version (CHANGELOG.md lists what each brought); `cobot-ik --version` prints it."""

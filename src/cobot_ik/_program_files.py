@@ -31,6 +31,8 @@ from pathlib import Path
 
 import jax
 
+from ._version import __version__
+
 __all__ = [
     "ENV",
     "MAX_BYTES",
@@ -106,8 +108,6 @@ def cpu() -> str:
 def versions() -> str:
     import jaxlib
 
-    from . import __version__
-
     return (
         f"cobot-ik {__version__} {source_hash()}; jax {jax.__version__};"
         f" jaxlib {jaxlib.__version__}"
@@ -154,8 +154,6 @@ def folder() -> Path | None:
     if base is None:
         return None
     import jaxlib
-
-    from . import __version__
 
     return (
         base

@@ -30,7 +30,6 @@ import math
 import signal
 import sys
 
-from . import __version__
 from ._commands import (
     IK_CHUNK,
     NULL_SPACE,
@@ -42,6 +41,7 @@ from ._commands import (
     run_track,
     run_view,
 )
+from ._version import __version__
 from .integrators import INTEGRATORS
 from .objectives import NAMED
 from .robot import PRESETS
