@@ -361,7 +361,7 @@ def programs(jax, np, ck) -> dict:
 def measure_kernels() -> list[dict]:
     """`count_kernels` of each of `programs`, with its compile time."""
     jax, np, ck = _setup()
-    from cobot_ik import _programs
+    from cobot_ik.core import _programs
 
     rows = []
     for name, (fn, args) in programs(jax, np, ck).items():

@@ -26,7 +26,7 @@ import jax
 import jax.numpy as jnp
 
 import cobot_ik as ck
-from cobot_ik import _math, _vec
+from cobot_ik.core import _math, _vec
 
 # Operations that the kernel reproduces; every other primitive is counted as "other".
 TRANSCENDENTAL = ("atan2", "sincos", "sqrt", "rsqrt", "div")

@@ -66,7 +66,7 @@ def measure(
             row = {"dtype": np.dtype(dtype).name, "batch": n, "steps": steps, "full": None}
             for method in ("decoupled", "full") if full else ("decoupled",):
                 # the call as a user makes it (eager: the decoupled tracker of a large enough
-                # batch runs in parallel parts on the CPU cores, `cobot_ik._batch`)
+                # batch runs in parallel parts on the CPU cores, `cobot_ik.core._batch`)
                 fn = lambda p, q, m=method: ck.track(robot, p, q, steps=steps, method=m)  # noqa: E731
                 reps = repeats if n * steps < 5e6 or method == "decoupled" else 1
                 first, t = compile_and_time(fn, paths, q0, repeats=reps)

@@ -13,7 +13,7 @@ jax.config.update("jax_enable_x64", True)
 import pytest  # noqa: E402
 
 import cobot_ik as ck  # noqa: E402
-from cobot_ik import _batch, _program_files  # noqa: E402
+from cobot_ik.core import _batch, _program_files  # noqa: E402
 
 from helpers import make_random_robot  # noqa: E402
 
@@ -215,7 +215,7 @@ def robot(request) -> ck.Robot:
 @pytest.fixture(autouse=True)
 def _one_part_per_worker(monkeypatch):
     """Under pytest-xdist every core already runs a worker: `track`'s parallel parts
-    (`cobot_ik._batch`) would only add threads and a compilation of the join to tests that
+    (`cobot_ik.core._batch`) would only add threads and a compilation of the join to tests that
     each call it once or twice. The test of the parts sets `cores` itself."""
     if int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1")) > 1:
         monkeypatch.setattr(_batch, "cores", lambda: 1)

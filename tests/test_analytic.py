@@ -399,7 +399,7 @@ def test_vmap_over_robots_and_poses():
 
 def test_chunked_batches_equal_the_direct_solve(monkeypatch):
     """Large batches run in chunks (the last one overlapping); values and gradients agree."""
-    from cobot_ik import _batch
+    from cobot_ik.core import _batch
 
     robot = ck.IIWA14
     q = random_q(robot, 103, seed=22)  # a batch shape no other test compiles

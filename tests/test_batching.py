@@ -32,7 +32,7 @@ def _assert_same(a, b) -> None:
 def test_ik_equals_the_plain_call():
     # 10 poses in chunks of 4: 4 + 4 + 2 (padded to 4 by repeating the last pose); per-pose
     # swivel angles and branches. Bit for bit the plain calls on the chunks and the plain call
-    # on all 10 (the batches are lane-aligned, see `cobot_ik._batch`).
+    # on all 10 (the batches are lane-aligned, see `cobot_ik.core._batch`).
     T = _poses(10)
     rng = np.random.default_rng(1)
     swivel, branch = rng.uniform(-np.pi, np.pi, 10), rng.integers(0, 8, 10).astype(np.int32)
@@ -76,7 +76,7 @@ def test_one_compilation_and_fixed_chunk_shapes():
 
 
 def test_bucket_lengths_are_few_aligned_and_waste_at_most_a_quarter():
-    from cobot_ik import _batch
+    from cobot_ik.core import _batch
 
     n = np.arange(0, 3 * _batch.BUCKETED)
     m = np.array([_batch.bucket_length(int(k)) for k in n])

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import cobot_ik as ck
-from cobot_ik import _vec
 from cobot_ik import closed_form as cf
+from cobot_ik.core import _vec
 
 from helpers import make_random_robot, random_q
 

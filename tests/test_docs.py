@@ -24,9 +24,32 @@ DIRECTIVE = re.compile(
 KINDS = {"module", "class", "function", "data", "exception", "decorator"}
 
 
+def read_public_paths() -> dict[str, str]:
+    """`PUBLIC_PATHS` of cobot_ik/_public_paths.py, as full names: the public module paths
+    (`cobot_ik.swivel`) and the modules of the subpackages they name (`cobot_ik.choice.swivel`)."""
+    for node in ast.parse((SOURCE / PACKAGE / "_public_paths.py").read_text()).body:
+        if isinstance(node, ast.Assign) and [t.id for t in node.targets] == ["PUBLIC_PATHS"]:
+            table = ast.literal_eval(node.value)
+            return {f"{PACKAGE}.{k}": f"{PACKAGE}.{v}" for k, v in table.items()}
+    raise AssertionError("cobot_ik/_public_paths.py assigns no PUBLIC_PATHS")
+
+
+PUBLIC_PATHS = read_public_paths()
+
+
+def located(name: str) -> str:
+    """`name` (a module, or a name in one) with a public module path replaced by the module of
+    the subpackage it names: `cobot_ik.swivel.solve` -> `cobot_ik.choice.swivel.solve`."""
+    for public, module in PUBLIC_PATHS.items():
+        if name == public or name.startswith(f"{public}."):
+            return module + name[len(public) :]
+    return name
+
+
 def module_path(name: str) -> Path | None:
-    """The source file of module `name` of the package, or None if there is no such module."""
-    base = SOURCE.joinpath(*name.split("."))
+    """The source file of module `name` of the package (by its public path or where it lives),
+    or None if there is no such module."""
+    base = SOURCE.joinpath(*located(name).split("."))
     for path in (base.with_suffix(".py"), base / "__init__.py"):
         if path.is_file():
             return path
@@ -68,7 +91,8 @@ def bindings(module: str) -> dict[str, ast.AST]:
 
 def origin(module: str, name: str) -> tuple[str, str] | None:
     """Where `module.name` is defined: `(module, name)` of its definition, `(submodule, "")` for
-    a module, None if `module` does not bind `name`."""
+    a module, None if `module` does not bind `name` (modules by where they live)."""
+    module = located(module)
     node = bindings(module).get(name)
     if node is None:
         return (f"{module}.{name}", "") if module_path(f"{module}.{name}") else None
@@ -131,6 +155,7 @@ def directives() -> list[tuple[str, str, str]]:
 
 def resolve(target: str) -> tuple[str, str] | None:
     """The origin of a dotted name of the package (a module, or a module's attribute)."""
+    target = located(target)
     if module_path(target):
         return (target, "")
     module, _, name = target.rpartition(".")
@@ -178,6 +203,11 @@ def test_every_directive_names_an_object_of_the_package():
         assert target.startswith(f"{PACKAGE}."), f"{file}: {target} is not in cobot_ik"
         assert resolve(target) is not None, f"{file}: {target} does not exist"
         assert "._" not in target, f"{file}: {target} is private"
+        inside = [m for m in PUBLIC_PATHS.values() if target == m or target.startswith(f"{m}.")]
+        assert not inside, (
+            f"{file}: {target} is documented by the path of its subpackage; document it under"
+            " its public path (cobot_ik/_public_paths.py), the name users call it by"
+        )
         assert (kind == "module") == (module_path(target) is not None), (
             f"{file}: auto{kind}:: {target}: automodule is for modules, and only for them"
         )

@@ -7,7 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from cobot_ik import _math
+from cobot_ik.core import _math
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
 from limit import TRANSCENDENTAL, limit_kernel, op_counts

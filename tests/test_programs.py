@@ -1,7 +1,8 @@
-"""The programs kept between processes (`cobot_ik._programs`, `cobot_ik._program_files`): a
-second process loads what the first compiled, with the same bits; stale, corrupt, foreign or
-unwritable entries are never used and never an error; two processes fill one folder at once;
-`COBOT_IK_CACHE=0` keeps nothing; a user's own function is never written."""
+"""The programs kept between processes (`cobot_ik.core._programs`,
+`cobot_ik.core._program_files`): a second process loads what the first compiled, with the same
+bits; stale, corrupt, foreign or unwritable entries are never used and never an error; two
+processes fill one folder at once; `COBOT_IK_CACHE=0` keeps nothing; a user's own function is
+never written."""
 
 import itertools
 import json
@@ -17,7 +18,8 @@ import pytest
 from jax._src import compilation_cache
 
 import cobot_ik as ck
-from cobot_ik import _implicit, _program_files, _programs, analytic, kinematics, swivel
+from cobot_ik import _implicit, analytic, kinematics, swivel
+from cobot_ik.core import _program_files, _programs
 
 Q = np.array([0.3, -0.4, 0.5, -1.1, 0.2, 0.9, -0.3])
 

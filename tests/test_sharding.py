@@ -1,6 +1,6 @@
 """Sharded and chunked batches of ik, track and optimize_swivel (float64) are bit for bit the plain
 call on the whole batch: the entry points pad their batches to whole vector-loop iterations
-(`cobot_ik._batch`), so that a pose's result does not depend on the length of the batch it is
+(`cobot_ik.core._batch`), so that a pose's result does not depend on the length of the batch it is
 solved in (`test_a_result_is_the_same_in_a_batch_of_any_length`).
 
 The sharded part runs in a subprocess with two CPU devices
@@ -139,7 +139,7 @@ def test_chunked_track_and_optimize_swivel_equal_the_plain_call():
 def test_a_result_is_the_same_in_a_batch_of_any_length():
     """What makes the chunked and sharded runs exact: a pose (or path) in a batch of another
     length and at another place gives the same bits as in one batch of 64. (Without the lane
-    alignment of `cobot_ik._batch`, batches of 1, 3, 5, 7 or 13 poses differed from the batch
+    alignment of `cobot_ik.core._batch`, batches of 1, 3, 5, 7 or 13 poses differed from the batch
     of 64 by up to 8e-16 in ik.) One unbatched pose is solved unpadded, for latency, and
     agrees to rounding."""
     robot = ck.IIWA14
@@ -168,10 +168,10 @@ def test_a_result_is_the_same_in_a_batch_of_any_length():
 
 def test_track_split_over_the_cores_equals_one_program(monkeypatch):
     """An eager `track` of enough paths runs as one program per core on parts of the batch
-    (`cobot_ik._batch`); the parts are lane-aligned, so the result is the one program's,
+    (`cobot_ik.core._batch`); the parts are lane-aligned, so the result is the one program's,
     bit for bit, here with a 2-D batch, the default start, a null-space term and RK4 (64
     paths in 2 parts, without them, in the any-length test when it runs alone)."""
-    from cobot_ik import _batch
+    from cobot_ik.core import _batch
 
     robot = ck.IIWA14
     paths = ck.paper.curvilinear(robot).perturbed(50).path

@@ -6,7 +6,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from cobot_ik import _vec
+from cobot_ik.core import _vec
 
 
 def _g(x):

@@ -1,5 +1,6 @@
 """cobot-ik: inverse kinematics of 7-DOF SRS arms (the KUKA LBR iiwa and the like) in JAX."""
 
+from . import _public_paths
 from . import closed_form as closed_form
 from . import descriptions as descriptions
 from . import objectives as objectives
@@ -10,9 +11,9 @@ from .analytic import branch_of as branch_of
 from .analytic import ik as ik
 from .analytic import ik_all as ik_all
 from .analytic import swivel_of as swivel_of
-from .batching import solve_in_chunks as solve_in_chunks
 from .closed_form import SwivelForm as SwivelForm
 from .closed_form import swivel_form as swivel_form
+from .core.batching import solve_in_chunks as solve_in_chunks
 from .feasible import SwivelIntervals as SwivelIntervals
 from .feasible import feasible_swivel as feasible_swivel
 from .kinematics import dh_angles as dh_angles
@@ -53,3 +54,5 @@ from .trajectory import LinePath as LinePath
 from .trajectory import Path as Path
 from .trajectory import SampledPath as SampledPath
 from .trajectory import motion_law as motion_law
+
+_public_paths.install(__name__)  # cobot_ik.swivel, ...: the modules of the subpackages

@@ -69,7 +69,7 @@ def run_solve(args) -> int:
     import numpy as np
 
     from . import analytic, swivel
-    from .batching import solve_in_chunks
+    from .core.batching import solve_in_chunks
 
     n = len(T)
     if args.swivel is not None:
@@ -138,7 +138,7 @@ def _track_in_segments(robot, path, q0, steps: int, segment: int, progress, **op
     than the one before (the same choice but exactly at the wrist singularity)."""
     import numpy as np
 
-    from .batching import progress_bar
+    from .core.batching import progress_bar
     from .tracking import TrackResult, track
 
     dt = options["dt"]
@@ -269,7 +269,7 @@ def run_view(args) -> int:
 
 def run_cache(args) -> int:
     """`cobot-ik cache`: the folder of the kept programs, its size and bound; `--clear`."""
-    from . import _program_files as files
+    from .core import _program_files as files
 
     base = files.root()
     if base is None:

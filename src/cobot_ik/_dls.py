@@ -25,10 +25,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _math, trajectory
 from . import _srs as srs
-from . import _vec as v
+from . import trajectory
 from ._srs import remove_base_tool, wrist_dots, wrist_sines
+from .core import _math
+from .core import _vec as v
 from .integrators import Integrator
 from .robot import Robot
 from .rotations import frame_angle

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ._chain import quaternion_matrix
-from ._math import tolerances
+from .core._math import tolerances
 
 POSITION_COLUMNS = ("x", "y", "z")
 EULER_COLUMNS = ("phi", "theta", "psi")
@@ -283,7 +283,7 @@ class CheckedRows:
     read and checked on opening. `shape`, `dtype` and `len` are those of the rows given."""
 
     def __init__(self, path: Path, core: tuple[int, ...], check):
-        from .batching import NpyReader
+        from .core.batching import NpyReader
 
         _numpy_header(path, npz=False)
         try:

@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _checks
-from ._programs import canonical
+from .core._programs import canonical
 
 
 def is_dynamic(leaf) -> bool:

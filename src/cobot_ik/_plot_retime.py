@@ -8,8 +8,8 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from . import _reachability as reach
-from . import _spline as spline
 from ._plot_time import LIMIT_STYLE
+from .core import _spline as spline
 from .retiming import Retimed
 
 

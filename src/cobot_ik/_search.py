@@ -40,9 +40,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _math
-from . import _vec as v
-from ._batch import map_in_chunks
 from ._limit_roots import singular_swivels
 from ._srs import BRANCH_VARIANT, PI
 from .closed_form import (
@@ -57,6 +54,9 @@ from .closed_form import (
     joint_variants,
     select_branch,
 )
+from .core import _math
+from .core import _vec as v
+from .core._batch import map_in_chunks
 from .feasible import ROOTS, arc_states, arcs, branch_states, reached, run_ends, runs
 from .objectives import joint_terms, of_joints
 from .robot import Robot

@@ -23,8 +23,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import kinematics
-from ._programs import program
 from .analytic import ik, ik_all
+from .core._programs import program
 from .feasible import feasible_swivel
 from .robot import Robot
 

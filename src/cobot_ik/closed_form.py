@@ -37,9 +37,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from . import _checks, _math
-from . import _vec as v
-from ._programs import program
+from . import _checks
 from ._srs import (
     BRANCH_VARIANT,
     PI,
@@ -51,6 +49,9 @@ from ._srs import (
     wrap,
     wrist_sines,
 )
+from .core import _math
+from .core import _vec as v
+from .core._programs import program
 from .robot import Robot
 from .status import Status
 

@@ -23,11 +23,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _checks, _math
-from . import _vec as v
-from ._batch import aligned_call
+from . import _checks
 from ._limit_roots import limit_roots
-from ._programs import program
 from ._srs import BRANCH_VARIANT, PI
 from .closed_form import (
     ROOTS,
@@ -37,6 +34,10 @@ from .closed_form import (
     inside_limits,
     joint_variants,
 )
+from .core import _math
+from .core import _vec as v
+from .core._batch import aligned_call
+from .core._programs import program
 from .robot import Robot
 from .status import Status
 

@@ -13,8 +13,8 @@ import jax.numpy as jnp
 
 from . import _checks
 from . import _srs as srs
-from . import _vec as v
-from ._programs import program
+from .core import _vec as v
+from .core._programs import program
 from .robot import Robot
 
 __all__ = [

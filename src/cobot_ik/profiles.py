@@ -29,10 +29,10 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from . import _spline as spline
 from ._objective_args import join_objective, split_objective
-from ._programs import program
 from .analytic import ik_one_branch
+from .core import _spline as spline
+from .core._programs import program
 from .objectives import LimitBarrier, limit_cost
 from .robot import Robot
 

@@ -20,9 +20,9 @@ import numpy as np
 
 from . import _checks
 from . import _reachability as reach
-from . import _spline as spline
-from . import _vec as v
-from ._programs import program
+from .core import _spline as spline
+from .core import _vec as v
+from .core._programs import program
 from .robot import Robot
 
 __all__ = ["RetimeStatus", "Retimed", "retime"]

@@ -21,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _checks
-from ._programs import ByObject, place_with
+from .core._programs import ByObject, place_with
 
 __all__ = ["IIWA7", "IIWA14", "PAPER_ARM", "Robot"]
 

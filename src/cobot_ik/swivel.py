@@ -32,14 +32,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from . import _checks, _implicit, _search
-from ._batch import aligned_call, map_in_chunks
-from ._math import tolerances
 from ._objective_args import join_objective, per_pose_numbers, split_objective
-from ._programs import program
 from ._srs import PI, wrap
-from ._vec import staged_at_every_size
 from .analytic import ik_one_branch
 from .closed_form import coefficients
+from .core._batch import aligned_call, map_in_chunks
+from .core._math import tolerances
+from .core._programs import program
+from .core._vec import staged_at_every_size
 from .feasible import arc_states, arcs, reached, widest_run
 from .objectives import limit_cost
 from .robot import Robot

@@ -28,9 +28,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _checks, _math
-from . import _vec as v
-from ._batch import (
+from . import _checks
+from ._dls import METHODS, Gains, JointLimitAvoidance, ManipulabilityIncrease
+from ._scan import scan_steps
+from .analytic import ik
+from .core import _math
+from .core import _vec as v
+from .core._batch import (
     aligned_length,
     bucket_length,
     cut_rows,
@@ -40,10 +44,7 @@ from ._batch import (
     signature,
     unflatten,
 )
-from ._dls import METHODS, Gains, JointLimitAvoidance, ManipulabilityIncrease
-from ._programs import program
-from ._scan import scan_steps
-from .analytic import ik
+from .core._programs import program
 from .integrators import INTEGRATORS
 from .robot import Robot, batch_shape
 from .status import Status
@@ -183,7 +184,7 @@ def track(
         `TrackResult`, see there.
 
     On the CPU, a call outside `jit` with at least `2 * _batch.MIN_ROWS` paths (decoupled
-    method) runs as parallel parts of the batch, one a core (`cobot_ik._batch`), with the
+    method) runs as parallel parts of the batch, one a core (`cobot_ik.core._batch`), with the
     same result bit for bit; under `jit` (and in `sharded`, `solve_in_chunks`) it is one program.
     """
     if integrator not in INTEGRATORS:

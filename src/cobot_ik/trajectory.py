@@ -37,10 +37,11 @@ import jax.numpy as jnp
 import jaxlie
 import numpy as np
 
-from . import _checks, _math
-from . import _spline as spline
-from . import _vec as v
-from ._batch import cut_rows, flatten_pad
+from . import _checks
+from .core import _math
+from .core import _spline as spline
+from .core import _vec as v
+from .core._batch import cut_rows, flatten_pad
 from .rotations import euler_zyz_frame_rate
 
 __all__ = ["ArcPath", "LinePath", "Path", "SampledPath", "motion_law"]

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 
 from .. import _checks
 from .. import _srs as srs
-from .. import _vec as v
+from ..core import _vec as v
 from ..robot import Robot
 
 

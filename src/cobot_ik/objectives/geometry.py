@@ -10,9 +10,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _checks, _math
+from .. import _checks
 from .. import _srs as srs
-from .. import _vec as v
+from ..core import _math
+from ..core import _vec as v
 from ..robot import Robot
 from ._common import given, log_barrier, origins, param, prepare
 

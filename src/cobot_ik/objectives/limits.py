@@ -10,7 +10,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _checks, _math
+from .. import _checks
+from ..core import _math
 from ..robot import Robot
 from ._common import given, normalised, of_joints, param, prepare, unstack_joints
 

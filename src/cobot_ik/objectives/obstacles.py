@@ -9,8 +9,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _checks, _math
-from .. import _vec as v
+from .. import _checks
+from ..core import _math
+from ..core import _vec as v
 from ..robot import Robot
 from ._common import given, origins, param, prepare
 

@@ -31,7 +31,7 @@ from pathlib import Path
 
 import jax
 
-from ._version import __version__
+from .._version import __version__
 
 __all__ = [
     "ENV",
@@ -81,7 +81,7 @@ def root() -> Path | None:
 def source_hash() -> str:
     """SHA-256 of the package's Python files (their paths and bytes)."""
     digest = hashlib.sha256()
-    base = Path(__file__).resolve().parent
+    base = Path(__file__).resolve().parents[1]  # (the package: this module is in core/)
     for path in sorted(base.rglob("*.py")):
         digest.update(str(path.relative_to(base)).encode())
         digest.update(path.read_bytes())

@@ -308,7 +308,7 @@ def sharded(fn: Callable, mesh: Mesh | None = None) -> Callable:
     Every device runs `fn` on its own slice of the batch (`jax.shard_map`); nothing is
     communicated between devices. For `ik`, `ik_all`, `track` and `optimize_swivel` the results
     equal one plain call on the whole batch bit for bit (float64, tested on two CPU devices):
-    these pad their batches to whole vector-loop iterations (`cobot_ik._batch`), so that a
+    these pad their batches to whole vector-loop iterations (`cobot_ik.core._batch`), so that a
     result does not depend on the length of the batch it is computed in. (`jit` of a plain call
     over inputs placed by `shard_batch` works as well and lets XLA partition it.)
 
