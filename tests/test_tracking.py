@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 import cobot_ik as ck
-from cobot_ik import _srs, paper
+from cobot_ik import paper
+from cobot_ik.arm import _srs
 from cobot_ik.core import _batch
 from cobot_ik.integrators import INTEGRATORS
 

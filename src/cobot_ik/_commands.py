@@ -36,7 +36,7 @@ class _Tally:
     """The poses solved so far: how many, how many ok, and the failed ones by status flag."""
 
     def __init__(self):
-        from .status import Status
+        from .arm.status import Status
 
         self.n, self.ok, self.flags = 0, 0, {flag: 0 for flag in Status if flag}
 
@@ -68,7 +68,8 @@ def run_solve(args) -> int:
     jax.config.update("jax_enable_x64", True)
     import numpy as np
 
-    from . import analytic, swivel
+    from . import swivel
+    from .arm import analytic
     from .core.batching import solve_in_chunks
 
     n = len(T)
@@ -177,8 +178,8 @@ def run_track(args) -> int:
     jax.config.update("jax_enable_x64", True)
     import numpy as np
 
-    from .analytic import ik
-    from .status import describe
+    from .arm.analytic import ik
+    from .arm.status import describe
     from .tracking import JointLimitAvoidance, ManipulabilityIncrease
     from .trajectory import SampledPath
 

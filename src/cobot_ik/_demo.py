@@ -24,7 +24,7 @@ import time
 
 
 def _robot(name: str):
-    from .robot import PRESETS
+    from .arm.robot import PRESETS
 
     return PRESETS[name]
 

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _checks
+from .arm import _checks
 from .core._programs import canonical
 
 

@@ -32,7 +32,7 @@ from ._arm3d import (
     set_data,
     triad_length,
 )
-from .robot import Robot
+from .arm.robot import Robot
 
 __all__ = ["MAX_FRAMES", "animate", "configurations", "robot_skeleton"]
 

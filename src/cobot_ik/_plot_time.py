@@ -10,7 +10,7 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from ._arm3d import AXIS_COLORS, frames_of, joint_array
-from .robot import Robot
+from .arm.robot import Robot
 
 LIMIT_STYLE = dict(color="tab:red", linestyle="--", linewidth=1.0)
 """How a limit line is drawn, in every figure."""

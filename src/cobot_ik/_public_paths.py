@@ -24,6 +24,13 @@ import sys
 
 PUBLIC_PATHS = {
     "batching": "core.batching",
+    "status": "arm.status",
+    "robot": "arm.robot",
+    "kinematics": "arm.kinematics",
+    "rotations": "arm.rotations",
+    "analytic": "arm.analytic",
+    "closed_form": "arm.closed_form",
+    "feasible": "arm.feasible",
 }
 """Public module paths below the package, and the modules of the subpackages they name."""
 

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from ._io import InputError
-from .robot import ARRAY_FIELDS, FIELD_SHAPES, LIMIT_UNITS, PRESETS, Robot
+from .arm.robot import ARRAY_FIELDS, FIELD_SHAPES, LIMIT_UNITS, PRESETS, Robot
 
 ROBOT_KEYS = ("name", *ARRAY_FIELDS)
 

@@ -22,11 +22,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import kinematics
-from .analytic import ik, ik_all
+from .arm import kinematics
+from .arm.analytic import ik, ik_all
+from .arm.feasible import feasible_swivel
+from .arm.robot import Robot
 from .core._programs import program
-from .feasible import feasible_swivel
-from .robot import Robot
 
 __all__ = [
     "CIRCLE",

@@ -42,9 +42,9 @@ from ._commands import (
     run_view,
 )
 from ._version import __version__
+from .arm.robot import PRESETS
 from .integrators import INTEGRATORS
 from .objectives import NAMED
-from .robot import PRESETS
 from .tracking import DEFAULT_GAIN
 
 # --- solve and track ----------------------------------------------------------------------------

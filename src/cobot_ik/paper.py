@@ -23,8 +23,8 @@ import dataclasses
 
 import numpy as np
 
-from .robot import PAPER_ARM, Robot
-from .rotations import euler_zyz
+from .arm.robot import PAPER_ARM, Robot
+from .arm.rotations import euler_zyz
 from .tracking import DEFAULT_EPS0, DEFAULT_GAIN, DEFAULT_W0, TrackResult, track
 from .trajectory import ArcPath, LinePath
 

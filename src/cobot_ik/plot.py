@@ -41,7 +41,7 @@ from ._plot_time import (
     tracking_errors,
     wrist_path,
 )
-from .feasible import SwivelIntervals
+from .arm.feasible import SwivelIntervals
 
 __all__ = [
     "ERROR_FLOOR",

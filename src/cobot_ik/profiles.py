@@ -30,11 +30,11 @@ import numpy as np
 import optax
 
 from ._objective_args import join_objective, split_objective
-from .analytic import ik_one_branch
+from .arm.analytic import ik_one_branch
+from .arm.robot import Robot
 from .core import _spline as spline
 from .core._programs import program
 from .objectives import LimitBarrier, limit_cost
-from .robot import Robot
 
 __all__ = ["SwivelProfile", "optimize_profile"]
 

@@ -18,12 +18,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _checks
 from . import _reachability as reach
+from .arm import _checks
+from .arm.robot import Robot
 from .core import _spline as spline
 from .core import _vec as v
 from .core._programs import program
-from .robot import Robot
 
 __all__ = ["RetimeStatus", "Retimed", "retime"]
 

@@ -28,10 +28,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from . import _checks
 from ._dls import METHODS, Gains, JointLimitAvoidance, ManipulabilityIncrease
 from ._scan import scan_steps
-from .analytic import ik
+from .arm import _checks
+from .arm.analytic import ik
+from .arm.robot import Robot, batch_shape
+from .arm.status import Status
 from .core import _math
 from .core import _vec as v
 from .core._batch import (
@@ -46,8 +48,6 @@ from .core._batch import (
 )
 from .core._programs import program
 from .integrators import INTEGRATORS
-from .robot import Robot, batch_shape
-from .status import Status
 from .trajectory import batchable, check_path, cut_paths, pad_paths
 
 __all__ = [

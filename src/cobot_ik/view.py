@@ -38,11 +38,11 @@ import numpy as np
 from . import _view_scene as scene
 from ._chain import quaternion, quaternion_matrix
 from ._view_meshes import file_meshes
-from .analytic import branch_of, ik, ik_all, swivel_of
-from .kinematics import fk, wrist_center
+from .arm.analytic import branch_of, ik, ik_all, swivel_of
+from .arm.kinematics import fk, wrist_center
+from .arm.robot import Robot, batch_shape
+from .arm.status import describe
 from .objectives import Nearest, limit_cost
-from .robot import Robot, batch_shape
-from .status import describe
 from .swivel import solve
 
 __all__ = ["MODES", "View", "home", "load_track", "show"]

@@ -8,10 +8,10 @@ import functools
 import jax
 import jax.numpy as jnp
 
-from .. import _checks
-from .. import _srs as srs
+from ..arm import _checks
+from ..arm import _srs as srs
+from ..arm.robot import Robot
 from ..core import _vec as v
-from ..robot import Robot
 
 
 def prepare(robot: Robot, q) -> tuple[Robot, jax.Array]:

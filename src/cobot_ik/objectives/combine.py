@@ -10,8 +10,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _checks
-from ..robot import Robot
+from ..arm import _checks
+from ..arm.robot import Robot
 from ._common import joint_terms, of_joints, param
 
 

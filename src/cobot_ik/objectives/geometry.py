@@ -10,11 +10,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _checks
-from .. import _srs as srs
+from ..arm import _checks
+from ..arm import _srs as srs
+from ..arm.robot import Robot
 from ..core import _math
 from ..core import _vec as v
-from ..robot import Robot
 from ._common import given, log_barrier, origins, param, prepare
 
 

@@ -9,10 +9,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .. import _checks
+from ..arm import _checks
+from ..arm.robot import Robot
 from ..core import _math
 from ..core import _vec as v
-from ..robot import Robot
 from ._common import given, origins, param, prepare
 
 

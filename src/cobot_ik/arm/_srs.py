@@ -38,8 +38,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .core import _math
-from .core import _vec as v
+from ..core import _math
+from ..core import _vec as v
 from .robot import Robot
 
 PI = float(np.pi)

@@ -28,6 +28,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..core import _math
+from ..core import _vec as v
+from ..core._batch import aligned_call, map_in_chunks
+from ..core._programs import program
 from . import _checks
 from ._srs import (
     BRANCH_SHIFT,
@@ -45,10 +49,6 @@ from ._srs import (
     wrist_dots,
     wrist_sines,
 )
-from .core import _math
-from .core import _vec as v
-from .core._batch import aligned_call, map_in_chunks
-from .core._programs import program
 from .robot import Robot, batch_shape
 from .status import FAILURE, IKSolution, Status
 

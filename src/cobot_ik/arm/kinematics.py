@@ -11,10 +11,10 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
+from ..core import _vec as v
+from ..core._programs import program
 from . import _checks
 from . import _srs as srs
-from .core import _vec as v
-from .core._programs import program
 from .robot import Robot
 
 __all__ = [

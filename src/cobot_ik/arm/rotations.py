@@ -5,8 +5,8 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from .core import _math
-from .core import _vec as v
+from ..core import _math
+from ..core import _vec as v
 
 __all__ = ["euler_zyz", "rotation_error"]
 

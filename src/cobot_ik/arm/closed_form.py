@@ -37,6 +37,9 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from ..core import _math
+from ..core import _vec as v
+from ..core._programs import program
 from . import _checks
 from ._srs import (
     BRANCH_VARIANT,
@@ -49,9 +52,6 @@ from ._srs import (
     wrap,
     wrist_sines,
 )
-from .core import _math
-from .core import _vec as v
-from .core._programs import program
 from .robot import Robot
 from .status import Status
 

@@ -23,6 +23,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..core import _math
+from ..core import _vec as v
+from ..core._batch import aligned_call
+from ..core._programs import program
 from . import _checks
 from ._limit_roots import limit_roots
 from ._srs import BRANCH_VARIANT, PI
@@ -34,10 +38,6 @@ from .closed_form import (
     inside_limits,
     joint_variants,
 )
-from .core import _math
-from .core import _vec as v
-from .core._batch import aligned_call
-from .core._programs import program
 from .robot import Robot
 from .status import Status
 

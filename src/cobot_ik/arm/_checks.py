@@ -12,8 +12,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .core import _math
-from .core._programs import canonical, tracing
+from ..core import _math
+from ..core._programs import canonical, tracing
 from .status import Status
 
 _ARRAYS = (np.ndarray, type(jnp.zeros(())))

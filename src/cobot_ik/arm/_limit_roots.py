@@ -13,10 +13,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..core import _math
+from ..core import _vec as v
 from ._srs import PI, wrap
 from .closed_form import ROOTS, Coefficients, tangent_rows
-from .core import _math
-from .core import _vec as v
 from .robot import Robot
 
 __all__ = ["limit_roots", "singular_swivels"]
