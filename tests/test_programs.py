@@ -18,7 +18,8 @@ import pytest
 from jax._src import compilation_cache
 
 import cobot_ik as ck
-from cobot_ik import _implicit, analytic, kinematics, swivel
+from cobot_ik import analytic, kinematics, swivel
+from cobot_ik.choice import _implicit
 from cobot_ik.core import _program_files, _programs
 
 Q = np.array([0.3, -0.4, 0.5, -1.1, 0.2, 0.9, -0.3])

@@ -68,8 +68,8 @@ def run_solve(args) -> int:
     jax.config.update("jax_enable_x64", True)
     import numpy as np
 
-    from . import swivel
     from .arm import analytic
+    from .choice import swivel
     from .core.batching import solve_in_chunks
 
     n = len(T)

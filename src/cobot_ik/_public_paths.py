@@ -31,6 +31,8 @@ PUBLIC_PATHS = {
     "analytic": "arm.analytic",
     "closed_form": "arm.closed_form",
     "feasible": "arm.feasible",
+    "swivel": "choice.swivel",
+    "profiles": "choice.profiles",
 }
 """Public module paths below the package, and the modules of the subpackages they name."""
 

@@ -42,8 +42,8 @@ from .arm.analytic import branch_of, ik, ik_all, swivel_of
 from .arm.kinematics import fk, wrist_center
 from .arm.robot import Robot, batch_shape
 from .arm.status import describe
+from .choice.swivel import solve
 from .objectives import Nearest, limit_cost
-from .swivel import solve
 
 __all__ = ["MODES", "View", "home", "load_track", "show"]
 

@@ -14,8 +14,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .arm import _checks
-from .core._programs import canonical
+from ..arm import _checks
+from ..core._programs import canonical
 
 
 def is_dynamic(leaf) -> bool:

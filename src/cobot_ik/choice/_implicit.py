@@ -40,13 +40,19 @@ import jax.numpy as jnp
 import numpy as np
 from jax.custom_derivatives import SymbolicZero
 
+from ..arm import _checks
+from ..arm.analytic import ik_one_branch
+from ..arm.closed_form import (
+    branch_joints_at,
+    branch_rates,
+    coefficients,
+    dh_angles_at,
+    dh_rates_at,
+)
+from ..core import _linear_map as linear_map
+from ..core._math import sincos, tolerances
+from ..core._programs import Program, held, program
 from ._objective_args import objective_of
-from .arm import _checks
-from .arm.analytic import ik_one_branch
-from .arm.closed_form import branch_joints_at, branch_rates, coefficients, dh_angles_at, dh_rates_at
-from .core import _linear_map as linear_map
-from .core._math import sincos, tolerances
-from .core._programs import Program, held, program
 
 __all__ = ["Live", "float0_like", "live", "middle_tangent", "optimum_tangent", "solved"]
 

@@ -31,20 +31,20 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..arm import _checks
+from ..arm._srs import PI, wrap
+from ..arm.analytic import ik_one_branch
+from ..arm.closed_form import coefficients
+from ..arm.feasible import arc_states, arcs, reached, widest_run
+from ..arm.robot import Robot
+from ..arm.status import Status
+from ..core._batch import aligned_call, map_in_chunks
+from ..core._math import tolerances
+from ..core._programs import program
+from ..core._vec import staged_at_every_size
+from ..objectives import limit_cost
 from . import _implicit, _search
 from ._objective_args import join_objective, per_pose_numbers, split_objective
-from .arm import _checks
-from .arm._srs import PI, wrap
-from .arm.analytic import ik_one_branch
-from .arm.closed_form import coefficients
-from .arm.feasible import arc_states, arcs, reached, widest_run
-from .arm.robot import Robot
-from .arm.status import Status
-from .core._batch import aligned_call, map_in_chunks
-from .core._math import tolerances
-from .core._programs import program
-from .core._vec import staged_at_every_size
-from .objectives import limit_cost
 
 __all__ = [
     "DEFAULT_GRID",

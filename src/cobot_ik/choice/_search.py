@@ -40,9 +40,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .arm._limit_roots import singular_swivels
-from .arm._srs import BRANCH_VARIANT, PI
-from .arm.closed_form import (
+from ..arm._limit_roots import singular_swivels
+from ..arm._srs import BRANCH_VARIANT, PI
+from ..arm.closed_form import (
     Coefficients,
     branch_joints,
     branch_joints_at,
@@ -54,12 +54,12 @@ from .arm.closed_form import (
     joint_variants,
     select_branch,
 )
-from .arm.feasible import ROOTS, arc_states, arcs, branch_states, reached, run_ends, runs
-from .arm.robot import Robot
-from .core import _math
-from .core import _vec as v
-from .core._batch import map_in_chunks
-from .objectives import joint_terms, of_joints
+from ..arm.feasible import ROOTS, arc_states, arcs, branch_states, reached, run_ends, runs
+from ..arm.robot import Robot
+from ..core import _math
+from ..core import _vec as v
+from ..core._batch import map_in_chunks
+from ..objectives import joint_terms, of_joints
 
 STENCIL = np.array([-4.0, -1.0, -0.25, 0.0, 0.25, 1.0, 4.0])
 """Offsets of the points around each singular swivel angle, in units of its width

@@ -29,12 +29,12 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from ..arm.analytic import ik_one_branch
+from ..arm.robot import Robot
+from ..core import _spline as spline
+from ..core._programs import program
+from ..objectives import LimitBarrier, limit_cost
 from ._objective_args import join_objective, split_objective
-from .arm.analytic import ik_one_branch
-from .arm.robot import Robot
-from .core import _spline as spline
-from .core._programs import program
-from .objectives import LimitBarrier, limit_cost
 
 __all__ = ["SwivelProfile", "optimize_profile"]
 
