@@ -1,5 +1,5 @@
 """`retime`: TOPP-RA's durations, the limits at and between the samples, the path kept, the
-derivatives, and bad input (`cobot_ik.retiming`, `cobot_ik._reachability`)."""
+derivatives, and bad input (`cobot_ik.retiming`, `cobot_ik.paths._reachability`)."""
 
 import jax
 import jax.numpy as jnp

@@ -42,17 +42,17 @@ from .choice.swivel import solve as solve
 from .choice.swivel import swivel_grid as swivel_grid
 from .core.batching import solve_in_chunks as solve_in_chunks
 from .objectives import limit_cost as limit_cost
-from .retiming import Retimed as Retimed
-from .retiming import RetimeStatus as RetimeStatus
-from .retiming import retime as retime
-from .tracking import JointLimitAvoidance as JointLimitAvoidance
-from .tracking import ManipulabilityIncrease as ManipulabilityIncrease
-from .tracking import TrackResult as TrackResult
-from .tracking import track as track
-from .trajectory import ArcPath as ArcPath
-from .trajectory import LinePath as LinePath
-from .trajectory import Path as Path
-from .trajectory import SampledPath as SampledPath
-from .trajectory import motion_law as motion_law
+from .paths.retiming import Retimed as Retimed
+from .paths.retiming import RetimeStatus as RetimeStatus
+from .paths.retiming import retime as retime
+from .paths.tracking import JointLimitAvoidance as JointLimitAvoidance
+from .paths.tracking import ManipulabilityIncrease as ManipulabilityIncrease
+from .paths.tracking import TrackResult as TrackResult
+from .paths.tracking import track as track
+from .paths.trajectory import ArcPath as ArcPath
+from .paths.trajectory import LinePath as LinePath
+from .paths.trajectory import Path as Path
+from .paths.trajectory import SampledPath as SampledPath
+from .paths.trajectory import motion_law as motion_law
 
 _public_paths.install(__name__)  # cobot_ik.swivel, ...: the modules of the subpackages

@@ -140,7 +140,7 @@ def _track_in_segments(robot, path, q0, steps: int, segment: int, progress, **op
     import numpy as np
 
     from .core.batching import progress_bar
-    from .tracking import TrackResult, track
+    from .paths.tracking import TrackResult, track
 
     dt = options["dt"]
     parts = []
@@ -180,8 +180,8 @@ def run_track(args) -> int:
 
     from .arm.analytic import ik
     from .arm.status import describe
-    from .tracking import JointLimitAvoidance, ManipulabilityIncrease
-    from .trajectory import SampledPath
+    from .paths.tracking import JointLimitAvoidance, ManipulabilityIncrease
+    from .paths.trajectory import SampledPath
 
     path = SampledPath.from_poses(t - t[0], T)
     start = ik(robot, T[0], args.swivel, args.branch)
@@ -319,11 +319,11 @@ def run_retime(args) -> int:
     jax.config.update("jax_enable_x64", True)
     import numpy as np
 
-    from .retiming import retime
+    from .paths.retiming import retime
 
     r = retime(robot, q, s=t, qd_max=qd_max, qdd_max=qdd_max)
     if not bool(r.ok):
-        from .retiming import RetimeStatus
+        from .paths.retiming import RetimeStatus
 
         flags = [f.name for f in RetimeStatus if f and f & int(r.status)]
         raise _io.InputError(

@@ -33,6 +33,10 @@ PUBLIC_PATHS = {
     "feasible": "arm.feasible",
     "swivel": "choice.swivel",
     "profiles": "choice.profiles",
+    "trajectory": "paths.trajectory",
+    "integrators": "paths.integrators",
+    "tracking": "paths.tracking",
+    "retiming": "paths.retiming",
 }
 """Public module paths below the package, and the modules of the subpackages they name."""
 

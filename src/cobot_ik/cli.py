@@ -43,9 +43,9 @@ from ._commands import (
 )
 from ._version import __version__
 from .arm.robot import PRESETS
-from .integrators import INTEGRATORS
 from .objectives import NAMED
-from .tracking import DEFAULT_GAIN
+from .paths.integrators import INTEGRATORS
+from .paths.tracking import DEFAULT_GAIN
 
 # --- solve and track ----------------------------------------------------------------------------
 

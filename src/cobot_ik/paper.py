@@ -25,8 +25,8 @@ import numpy as np
 
 from .arm.robot import PAPER_ARM, Robot
 from .arm.rotations import euler_zyz
-from .tracking import DEFAULT_EPS0, DEFAULT_GAIN, DEFAULT_W0, TrackResult, track
-from .trajectory import ArcPath, LinePath
+from .paths.tracking import DEFAULT_EPS0, DEFAULT_GAIN, DEFAULT_W0, TrackResult, track
+from .paths.trajectory import ArcPath, LinePath
 
 __all__ = ["DURATION", "Experiment", "curvilinear", "rectilinear", "through_shoulder"]
 

@@ -25,13 +25,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..arm import _srs as srs
+from ..arm._srs import remove_base_tool, wrist_dots, wrist_sines
+from ..arm.robot import Robot
+from ..arm.rotations import frame_angle
+from ..core import _math
+from ..core import _vec as v
 from . import trajectory
-from .arm import _srs as srs
-from .arm._srs import remove_base_tool, wrist_dots, wrist_sines
-from .arm.robot import Robot
-from .arm.rotations import frame_angle
-from .core import _math
-from .core import _vec as v
 from .integrators import Integrator
 
 __all__ = ["METHODS", "JointLimitAvoidance", "Law", "ManipulabilityIncrease"]

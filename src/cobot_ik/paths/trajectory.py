@@ -37,12 +37,12 @@ import jax.numpy as jnp
 import jaxlie
 import numpy as np
 
-from .arm import _checks
-from .arm.rotations import euler_zyz_frame_rate
-from .core import _math
-from .core import _spline as spline
-from .core import _vec as v
-from .core._batch import cut_rows, flatten_pad
+from ..arm import _checks
+from ..arm.rotations import euler_zyz_frame_rate
+from ..core import _math
+from ..core import _spline as spline
+from ..core import _vec as v
+from ..core._batch import cut_rows, flatten_pad
 
 __all__ = ["ArcPath", "LinePath", "Path", "SampledPath", "motion_law"]
 

@@ -18,7 +18,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from .core import _vec as v
+from ..core import _vec as v
 
 __all__ = ["INTEGRATORS", "Integrator", "euler", "rk4"]
 

@@ -28,15 +28,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._dls import METHODS, Gains, JointLimitAvoidance, ManipulabilityIncrease
-from ._scan import scan_steps
-from .arm import _checks
-from .arm.analytic import ik
-from .arm.robot import Robot, batch_shape
-from .arm.status import Status
-from .core import _math
-from .core import _vec as v
-from .core._batch import (
+from ..arm import _checks
+from ..arm.analytic import ik
+from ..arm.robot import Robot, batch_shape
+from ..arm.status import Status
+from ..core import _math
+from ..core import _vec as v
+from ..core._batch import (
     aligned_length,
     bucket_length,
     cut_rows,
@@ -46,7 +44,9 @@ from .core._batch import (
     signature,
     unflatten,
 )
-from .core._programs import program
+from ..core._programs import program
+from ._dls import METHODS, Gains, JointLimitAvoidance, ManipulabilityIncrease
+from ._scan import scan_steps
 from .integrators import INTEGRATORS
 from .trajectory import batchable, check_path, cut_paths, pad_paths
 

@@ -4,8 +4,8 @@
 `retime(robot, q)` takes samples of geometric joint paths (`track`'s output, or any `(..., n,
 7)` array), and gives each the fastest timing that keeps every joint within `qd_max` (rad/s)
 and `qdd_max` (rad/s²): the path itself is unchanged (the tool passes through the same poses),
-only the speed along it. The mathematics are in `cobot_ik._reachability`; this module holds the
-public call, its checks and the result's sampling.
+only the speed along it. The mathematics are in `cobot_ik.paths._reachability`; this module
+holds the public call, its checks and the result's sampling.
 """
 
 from __future__ import annotations
@@ -18,12 +18,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ..arm import _checks
+from ..arm.robot import Robot
+from ..core import _spline as spline
+from ..core import _vec as v
+from ..core._programs import program
 from . import _reachability as reach
-from .arm import _checks
-from .arm.robot import Robot
-from .core import _spline as spline
-from .core import _vec as v
-from .core._programs import program
 
 __all__ = ["RetimeStatus", "Retimed", "retime"]
 
@@ -106,7 +106,7 @@ def retime(
     end_speed=0.0,
 ) -> Retimed:
     """The fastest timing of each joint path within the joint velocity and acceleration limits
-    (TOPP-RA's reachability analysis on the samples, `cobot_ik._reachability`).
+    (TOPP-RA's reachability analysis on the samples, `cobot_ik.paths._reachability`).
 
     Between its samples a path is the C² cubic spline through them in `s`, with not-a-knot ends
     (SciPy's `CubicSpline` default, as toppra's `SplineInterpolator`). The limits hold at every
