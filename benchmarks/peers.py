@@ -47,8 +47,8 @@ jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
 
 import cobot_ik as ck  # noqa: E402
-from cobot_ik._chain import robot_origins as joint_origins  # noqa: E402
 from cobot_ik.descriptions import to_urdf as robot_urdf  # noqa: E402
+from cobot_ik.files._chain import robot_origins as joint_origins  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(__file__))
 import retime  # noqa: E402

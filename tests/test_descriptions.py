@@ -14,7 +14,8 @@ import rtbdata
 import yourdfpy
 
 import cobot_ik as ck
-from cobot_ik import _mjcf, _urdf, descriptions
+from cobot_ik import descriptions
+from cobot_ik.files import _mjcf, _urdf
 
 from helpers import make_random_robot, random_transform
 

@@ -1,7 +1,6 @@
 """cobot-ik: inverse kinematics of 7-DOF SRS arms (the KUKA LBR iiwa and the like) in JAX."""
 
 from . import _public_paths
-from . import descriptions as descriptions
 from . import objectives as objectives
 from . import paper as paper
 from . import view as view
@@ -41,6 +40,7 @@ from .choice.swivel import optimize_swivel as optimize_swivel
 from .choice.swivel import solve as solve
 from .choice.swivel import swivel_grid as swivel_grid
 from .core.batching import solve_in_chunks as solve_in_chunks
+from .files import descriptions as descriptions
 from .objectives import limit_cost as limit_cost
 from .paths.retiming import Retimed as Retimed
 from .paths.retiming import RetimeStatus as RetimeStatus

@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ._chain import quaternion_matrix
 from .core._math import tolerances
+from .files._chain import quaternion_matrix
 
 POSITION_COLUMNS = ("x", "y", "z")
 EULER_COLUMNS = ("phi", "theta", "psi")

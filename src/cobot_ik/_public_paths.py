@@ -37,6 +37,7 @@ PUBLIC_PATHS = {
     "integrators": "paths.integrators",
     "tracking": "paths.tracking",
     "retiming": "paths.retiming",
+    "descriptions": "files.descriptions",
 }
 """Public module paths below the package, and the modules of the subpackages they name."""
 

@@ -89,7 +89,7 @@ def load_robot(spec: str, tip: str | None = None, tolerance: float | None = None
 def _description(spec: str, p: Path, kind: str, tip, tolerance) -> Robot:
     """The arm of a URDF or MJCF file (`kind`, see `description_kind`); its errors and
     `NearestSRSWarning` as one line."""
-    from . import descriptions
+    from .files import descriptions
 
     if not p.is_file():
         raise InputError(f"robot file {spec}: no such file.")

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import _mjcf, _urdf
-from ._chain import quaternion, rotation
 from ._robot_file import description_kind
+from .files import _mjcf, _urdf
+from .files._chain import quaternion, rotation
 
 __all__ = ["Meshes", "file_meshes"]
 

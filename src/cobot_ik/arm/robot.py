@@ -142,7 +142,7 @@ class Robot:
         `ValueError` naming the joints; see `cobot_ik.descriptions`. Needs yourdfpy
         (`pip install 'cobot-ik[urdf]'`).
         """
-        from ..descriptions import read_urdf
+        from ..files.descriptions import read_urdf
 
         return read_urdf(source, tip_link=tip_link, base_link=base_link, tolerance=tolerance).robot
 
@@ -151,7 +151,7 @@ class Robot:
         """The SRS arm of an MJCF (MuJoCo) file (a path, or its text):
         `descriptions.read_mjcf(...).robot`, `tip` a site or body (default: the chain's last
         body). Needs mujoco (`pip install 'cobot-ik[mjcf]'`)."""
-        from ..descriptions import read_mjcf
+        from ..files.descriptions import read_mjcf
 
         return read_mjcf(source, tip=tip, tolerance=tolerance).robot
 

@@ -26,8 +26,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..arm.robot import Robot, batch_shape
 from . import _chain, _mjcf, _srs_fit, _urdf
-from .arm.robot import Robot, batch_shape
 
 __all__ = ["Description", "NearestSRSWarning", "read_mjcf", "read_urdf", "to_mjcf", "to_urdf"]
 
