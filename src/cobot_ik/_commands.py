@@ -240,6 +240,7 @@ def run_view(args) -> int:
     import time
 
     from . import _io, _robot_file
+    from .files._file_kind import description_kind
 
     robot = _robot_file.load_robot(args.robot, args.tip, args.tolerance)
     if args.track is not None and not Path(args.track).is_file():
@@ -248,7 +249,7 @@ def run_view(args) -> int:
     try:
         from . import view
 
-        is_file = _robot_file.description_kind(Path(args.robot)) is not None
+        is_file = description_kind(Path(args.robot)) is not None
         shown = view.show(
             robot, result=args.track, file=args.robot if is_file else None, tip=args.tip,
             host=args.host, port=args.port,

@@ -15,6 +15,7 @@ import numpy as np
 
 from ._io import InputError
 from .arm.robot import ARRAY_FIELDS, FIELD_SHAPES, LIMIT_UNITS, PRESETS, Robot
+from .files._file_kind import description_kind
 
 ROBOT_KEYS = ("name", *ARRAY_FIELDS)
 
@@ -106,24 +107,6 @@ def _description(spec: str, p: Path, kind: str, tip, tolerance) -> Robot:
     for w in caught:
         print(f"cobot-ik: warning: {' '.join(str(w.message).split())}", file=sys.stderr)
     return robot
-
-
-def description_kind(p: Path) -> str | None:
-    """`"urdf"` or `"mjcf"` for a robot description file, None for any other: a .urdf file is
-    a URDF; an .xml file is a URDF where its root element is `<robot>`, else an MJCF
-    (`<mujoco>`; also one that cannot be read, whose reader then says why). The robot files
-    (`load_robot`) and the view's meshes (`_view_meshes`) are read by this one rule."""
-    suffix = p.suffix.lower()
-    if suffix == ".urdf":
-        return "urdf"
-    if suffix != ".xml":
-        return None
-    try:
-        with open(p, "rb") as f:
-            head = f.read(1 << 16).decode("utf-8", "replace")
-    except OSError:
-        return "mjcf"
-    return "urdf" if "<robot" in head and "<mujoco" not in head else "mjcf"
 
 
 def _numbers(value, shape: tuple[int, ...], where: str):

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ._robot_file import description_kind
 from .files import _mjcf, _urdf
 from .files._chain import quaternion, rotation
+from .files._file_kind import description_kind
 
 __all__ = ["Meshes", "file_meshes"]
 
@@ -37,7 +37,7 @@ class Meshes:
 
 def file_meshes(server, path, tip: str | None = None) -> Meshes:
     """The visual geometry of the URDF (`.urdf`, or `.xml` with a `<robot>` root) or MJCF
-    (`.xml`) file `path` (`_robot_file.description_kind`, as `--robot FILE` reads it), drawn
+    (`.xml`) file `path` (`files._file_kind.description_kind`, as `--robot FILE` reads it), drawn
     by the viser `server` under the scene node `/file`; `tip` as for `Robot.from_urdf` /
     `from_mjcf` (it picks the seven joints). Raises `ValueError` (with the reason) where the
     file has no visual geometry or its mesh files cannot be read: the view then draws
