@@ -46,6 +46,14 @@ def located(name: str) -> str:
     return name
 
 
+def public_path(name: str) -> str:
+    """`located`'s inverse: `name` by the public path of its module, where it has one."""
+    for public, module in PUBLIC_PATHS.items():
+        if name == module or name.startswith(f"{module}."):
+            return public + name[len(module) :]
+    return name
+
+
 def module_path(name: str) -> Path | None:
     """The source file of module `name` of the package (by its public path or where it lives),
     or None if there is no such module."""
@@ -183,9 +191,9 @@ def test_every_top_level_name_is_in_the_reference():
 def test_every_public_name_of_the_submodules_is_in_the_reference():
     documented = {resolve(target) for _, _, target in directives()}
     modules = public_modules()
-    assert {"cobot_ik.objectives", "cobot_ik.plot", "cobot_ik.paper"} <= set(modules)
+    assert {located(f"{PACKAGE}.{m}") for m in ("objectives", "plot", "paper")} <= set(modules)
     missing = [
-        f"{module}.{name}"
+        public_path(f"{module}.{name}")
         for module in modules
         for name in public_names(module)
         if origin(module, name) not in documented

@@ -17,7 +17,8 @@ from matplotlib.figure import Figure
 from PIL import Image
 
 import cobot_ik as ck
-from cobot_ik import _arm3d, _plot3d, plot
+from cobot_ik import plot
+from cobot_ik.figures import _arm3d, _plot3d
 
 from helpers import make_random_robot
 

@@ -17,9 +17,9 @@ import viser
 from PIL import Image
 
 import cobot_ik as ck
-from cobot_ik import _view_scene as scene
 from cobot_ik import _write, view
-from cobot_ik._view_meshes import file_meshes
+from cobot_ik.figures import _view_scene as scene
+from cobot_ik.figures._view_meshes import file_meshes
 from cobot_ik.files._chain import quaternion
 
 from helpers import headless_chromium

@@ -3,7 +3,6 @@
 from . import _public_paths
 from . import objectives as objectives
 from . import paper as paper
-from . import view as view
 from ._version import __version__ as __version__
 from .arm import closed_form as closed_form
 from .arm.analytic import branch_of as branch_of
@@ -40,6 +39,7 @@ from .choice.swivel import optimize_swivel as optimize_swivel
 from .choice.swivel import solve as solve
 from .choice.swivel import swivel_grid as swivel_grid
 from .core.batching import solve_in_chunks as solve_in_chunks
+from .figures import view as view
 from .files import descriptions as descriptions
 from .objectives import limit_cost as limit_cost
 from .paths.retiming import Retimed as Retimed

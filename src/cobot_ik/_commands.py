@@ -247,7 +247,7 @@ def run_view(args) -> int:
         raise _io.InputError(f"track file {args.track}: no such file.")
     jax.config.update("jax_enable_x64", True)
     try:
-        from . import view
+        from .figures import view
 
         is_file = description_kind(Path(args.robot)) is not None
         shown = view.show(

@@ -158,8 +158,8 @@ def write_figures(results: dict, out: str | os.PathLike) -> list[pathlib.Path]:
     import jax
     import numpy as np
 
-    from . import plot
     from ._write import write_atomically
+    from .figures import plot
     from .paper import PAPER_POSITION_ERROR
 
     out = pathlib.Path(out)

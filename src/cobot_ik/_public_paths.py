@@ -38,6 +38,8 @@ PUBLIC_PATHS = {
     "tracking": "paths.tracking",
     "retiming": "paths.retiming",
     "descriptions": "files.descriptions",
+    "plot": "figures.plot",
+    "view": "figures.view",
 }
 """Public module paths below the package, and the modules of the subpackages they name."""
 

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import _mjcf, _urdf
-from .files._chain import quaternion, rotation
-from .files._file_kind import description_kind
+from ..files import _mjcf, _urdf
+from ..files._chain import quaternion, rotation
+from ..files._file_kind import description_kind
 
 __all__ = ["Meshes", "file_meshes"]
 

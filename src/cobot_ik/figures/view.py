@@ -35,15 +35,15 @@ from pathlib import Path
 
 import numpy as np
 
+from ..arm.analytic import branch_of, ik, ik_all, swivel_of
+from ..arm.kinematics import fk, wrist_center
+from ..arm.robot import Robot, batch_shape
+from ..arm.status import describe
+from ..choice.swivel import solve
+from ..files._chain import quaternion, quaternion_matrix
+from ..objectives import Nearest, limit_cost
 from . import _view_scene as scene
 from ._view_meshes import file_meshes
-from .arm.analytic import branch_of, ik, ik_all, swivel_of
-from .arm.kinematics import fk, wrist_center
-from .arm.robot import Robot, batch_shape
-from .arm.status import describe
-from .choice.swivel import solve
-from .files._chain import quaternion, quaternion_matrix
-from .objectives import Nearest, limit_cost
 
 __all__ = ["MODES", "View", "home", "load_track", "show"]
 

@@ -10,8 +10,8 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
-from .arm.kinematics import link_frames
-from .arm.robot import Robot
+from ..arm.kinematics import link_frames
+from ..arm.robot import Robot
 
 _CHUNK = 256  # link_frames runs on blocks of this many configurations: one compilation for all n
 LINK_COLOR = "#3b5b92"

@@ -22,11 +22,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .arm import kinematics
-from .arm.analytic import ik, ik_all
-from .arm.feasible import feasible_swivel
-from .arm.robot import Robot
-from .core._programs import program
+from ..arm import kinematics
+from ..arm.analytic import ik, ik_all
+from ..arm.feasible import feasible_swivel
+from ..arm.robot import Robot
+from ..core._programs import program
 
 __all__ = [
     "CIRCLE",

@@ -7,10 +7,10 @@ import jax.numpy as jnp
 import numpy as np
 from matplotlib.figure import Figure
 
+from ..core import _spline as spline
+from ..paths import _reachability as reach
+from ..paths.retiming import Retimed
 from ._plot_time import LIMIT_STYLE
-from .core import _spline as spline
-from .paths import _reachability as reach
-from .paths.retiming import Retimed
 
 
 def retimed(r: Retimed, qd_max, qdd_max, *, index: tuple = (), title: str | None = None) -> Figure:

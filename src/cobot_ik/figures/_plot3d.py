@@ -18,6 +18,7 @@ from matplotlib.cm import ScalarMappable
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 
+from ..arm.robot import Robot
 from ._arm3d import (
     LINK_COLOR,
     Arm,
@@ -32,7 +33,6 @@ from ._arm3d import (
     set_data,
     triad_length,
 )
-from .arm.robot import Robot
 
 __all__ = ["MAX_FRAMES", "animate", "configurations", "robot_skeleton"]
 

@@ -9,8 +9,8 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from ..arm.robot import Robot
 from ._arm3d import AXIS_COLORS, frames_of, joint_array
-from .arm.robot import Robot
 
 LIMIT_STYLE = dict(color="tab:red", linestyle="--", linewidth=1.0)
 """How a limit line is drawn, in every figure."""

@@ -11,7 +11,7 @@ units (rad, rad/s, m, s); angles are shown in degrees, lengths in metres.
   `joint_trajectories`, `joint_speeds`, `tracking_errors` (the paper's Fig. 4e),
   `wrist_path` (Fig. 6, the wrist centre through the shoulder singularity), `retimed` (a
   `retime` result: the path speed under its limit curves, the joints against their limits).
-- 3-D (from `cobot_ik._plot3d`): `robot_skeleton` (links, joints, flange frame, elbow
+- 3-D (from `cobot_ik.figures._plot3d`): `robot_skeleton` (links, joints, flange frame, elbow
   circle), `configurations` (Fig. 4b), `animate` (a GIF of a tracked path).
 
 Example (a `TrackResult` of `cobot_ik.track`):
@@ -30,6 +30,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from ..arm.feasible import SwivelIntervals
 from ._plot3d import MAX_FRAMES, animate, configurations, robot_skeleton
 from ._plot_retime import retimed
 from ._plot_time import (
@@ -41,7 +42,6 @@ from ._plot_time import (
     tracking_errors,
     wrist_path,
 )
-from .arm.feasible import SwivelIntervals
 
 __all__ = [
     "ERROR_FLOOR",
