@@ -19,8 +19,8 @@ import numpy as np
 import pytest
 
 import cobot_ik as ck
-from cobot_ik import _commands, _write
 from cobot_ik.cli import main
+from cobot_ik.command import _commands, _write
 
 from helpers import angle_error, random_q
 

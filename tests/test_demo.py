@@ -7,8 +7,9 @@ import numpy as np
 from PIL import Image
 
 import cobot_ik as ck
-from cobot_ik import _demo, paper
+from cobot_ik import paper
 from cobot_ik.cli import build_parser
+from cobot_ik.command import _demo
 
 STEPS = 61  # a short stand-in for the 3,001 steps of the experiments
 

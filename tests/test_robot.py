@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import cobot_ik as ck
-from cobot_ik import _robot_file
-from cobot_ik._io import InputError
+from cobot_ik.command import _robot_file
+from cobot_ik.command._io import InputError
 from cobot_ik.robot import ARRAY_FIELDS
 
 from helpers import make_random_robot, random_q, random_transform

@@ -17,7 +17,8 @@ import viser
 from PIL import Image
 
 import cobot_ik as ck
-from cobot_ik import _write, view
+from cobot_ik import view
+from cobot_ik.command import _write
 from cobot_ik.figures import _view_scene as scene
 from cobot_ik.figures._view_meshes import file_meshes
 from cobot_ik.files._chain import quaternion

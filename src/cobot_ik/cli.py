@@ -15,7 +15,7 @@ fastest timing within the joint velocity and acceleration limits (`ck.retime`). 
 the analytic IK for a batch of random reachable poses and prints the round-trip error and the
 throughput, then tracks the paper's three experiments (batched, with perturbations), prints
 their errors beside the paper's 2.5e-6 m and writes their figures and an animation into
-`--out` (see `cobot_ik._demo`).
+`--out` (see `cobot_ik.command._demo`).
 File formats: `cobot-ik solve --help`, `cobot-ik track --help`, `cobot-ik retime --help`.
 
 Bad input (a missing or malformed file, a bad option) ends the command with exit status 1
@@ -30,7 +30,9 @@ import math
 import signal
 import sys
 
-from ._commands import (
+from ._version import __version__
+from .arm.robot import PRESETS
+from .command._commands import (
     IK_CHUNK,
     NULL_SPACE,
     SOLVE_CHUNK,
@@ -41,8 +43,6 @@ from ._commands import (
     run_track,
     run_view,
 )
-from ._version import __version__
-from .arm.robot import PRESETS
 from .objectives import NAMED
 from .paths.integrators import INTEGRATORS
 from .paths.tracking import DEFAULT_GAIN
@@ -411,7 +411,7 @@ def _solve_command(args) -> int:
 def _demo_command(args) -> int:
     if args.n < 1 or args.paths < 1:
         args.parser.error("--n and --paths must be positive")
-    from ._demo import demo
+    from .command._demo import demo
 
     return demo(args.robot, args.n, args.seed, args.paths, out=args.out)
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import jax
 
-from .objectives import NAMED
+from ..objectives import NAMED
 
 NULL_SPACE = ("joint-limits", "manipulability")
 SOLVE_CHUNK = 4_096  # ck.solve holds about 0.2 MB of intermediates per pose
@@ -36,7 +36,7 @@ class _Tally:
     """The poses solved so far: how many, how many ok, and the failed ones by status flag."""
 
     def __init__(self):
-        from .arm.status import Status
+        from ..arm.status import Status
 
         self.n, self.ok, self.flags = 0, 0, {flag: 0 for flag in Status if flag}
 
@@ -68,9 +68,9 @@ def run_solve(args) -> int:
     jax.config.update("jax_enable_x64", True)
     import numpy as np
 
-    from .arm import analytic
-    from .choice import swivel
-    from .core.batching import solve_in_chunks
+    from ..arm import analytic
+    from ..choice import swivel
+    from ..core.batching import solve_in_chunks
 
     n = len(T)
     if args.swivel is not None:
@@ -81,7 +81,7 @@ def run_solve(args) -> int:
 
         chunk, what = args.chunk or IK_CHUNK, f"ik at swivel {theta:g} rad, branch {branch}"
     elif args.seed is not None:
-        from .objectives import Nearest
+        from ..objectives import Nearest
 
         def fn(T, seed):
             return swivel.solve(robot, T, Nearest(seed))
@@ -139,8 +139,8 @@ def _track_in_segments(robot, path, q0, steps: int, segment: int, progress, **op
     than the one before (the same choice but exactly at the wrist singularity)."""
     import numpy as np
 
-    from .core.batching import progress_bar
-    from .paths.tracking import TrackResult, track
+    from ..core.batching import progress_bar
+    from ..paths.tracking import TrackResult, track
 
     dt = options["dt"]
     parts = []
@@ -178,10 +178,10 @@ def run_track(args) -> int:
     jax.config.update("jax_enable_x64", True)
     import numpy as np
 
-    from .arm.analytic import ik
-    from .arm.status import describe
-    from .paths.tracking import JointLimitAvoidance, ManipulabilityIncrease
-    from .paths.trajectory import SampledPath
+    from ..arm.analytic import ik
+    from ..arm.status import describe
+    from ..paths.tracking import JointLimitAvoidance, ManipulabilityIncrease
+    from ..paths.trajectory import SampledPath
 
     path = SampledPath.from_poses(t - t[0], T)
     start = ik(robot, T[0], args.swivel, args.branch)
@@ -239,15 +239,15 @@ def run_view(args) -> int:
     """`cobot-ik view`: serve the view of the robot (and a tracked path) until interrupted."""
     import time
 
+    from ..files._file_kind import description_kind
     from . import _io, _robot_file
-    from .files._file_kind import description_kind
 
     robot = _robot_file.load_robot(args.robot, args.tip, args.tolerance)
     if args.track is not None and not Path(args.track).is_file():
         raise _io.InputError(f"track file {args.track}: no such file.")
     jax.config.update("jax_enable_x64", True)
     try:
-        from .figures import view
+        from ..figures import view
 
         is_file = description_kind(Path(args.robot)) is not None
         shown = view.show(
@@ -271,7 +271,7 @@ def run_view(args) -> int:
 
 def run_cache(args) -> int:
     """`cobot-ik cache`: the folder of the kept programs, its size and bound; `--clear`."""
-    from .core import _program_files as files
+    from ..core import _program_files as files
 
     base = files.root()
     if base is None:
@@ -320,11 +320,11 @@ def run_retime(args) -> int:
     jax.config.update("jax_enable_x64", True)
     import numpy as np
 
-    from .paths.retiming import retime
+    from ..paths.retiming import retime
 
     r = retime(robot, q, s=t, qd_max=qd_max, qdd_max=qdd_max)
     if not bool(r.ok):
-        from .paths.retiming import RetimeStatus
+        from ..paths.retiming import RetimeStatus
 
         flags = [f.name for f in RetimeStatus if f and f & int(r.status)]
         raise _io.InputError(

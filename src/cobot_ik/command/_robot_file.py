@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..arm.robot import ARRAY_FIELDS, FIELD_SHAPES, LIMIT_UNITS, PRESETS, Robot
+from ..files._file_kind import description_kind
 from ._io import InputError
-from .arm.robot import ARRAY_FIELDS, FIELD_SHAPES, LIMIT_UNITS, PRESETS, Robot
-from .files._file_kind import description_kind
 
 ROBOT_KEYS = ("name", *ARRAY_FIELDS)
 
@@ -90,7 +90,7 @@ def load_robot(spec: str, tip: str | None = None, tolerance: float | None = None
 def _description(spec: str, p: Path, kind: str, tip, tolerance) -> Robot:
     """The arm of a URDF or MJCF file (`kind`, see `description_kind`); its errors and
     `NearestSRSWarning` as one line."""
-    from .files import descriptions
+    from ..files import descriptions
 
     if not p.is_file():
         raise InputError(f"robot file {spec}: no such file.")

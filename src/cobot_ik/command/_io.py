@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .core._math import tolerances
-from .files._chain import quaternion_matrix
+from ..core._math import tolerances
+from ..files._chain import quaternion_matrix
 
 POSITION_COLUMNS = ("x", "y", "z")
 EULER_COLUMNS = ("phi", "theta", "psi")
@@ -283,7 +283,7 @@ class CheckedRows:
     read and checked on opening. `shape`, `dtype` and `len` are those of the rows given."""
 
     def __init__(self, path: Path, core: tuple[int, ...], check):
-        from .core.batching import NpyReader
+        from ..core.batching import NpyReader
 
         _numpy_header(path, npz=False)
         try:

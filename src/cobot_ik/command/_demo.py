@@ -24,7 +24,7 @@ import time
 
 
 def _robot(name: str):
-    from .arm.robot import PRESETS
+    from ..arm.robot import PRESETS
 
     return PRESETS[name]
 
@@ -158,9 +158,9 @@ def write_figures(results: dict, out: str | os.PathLike) -> list[pathlib.Path]:
     import jax
     import numpy as np
 
+    from ..figures import plot
+    from ..paper import PAPER_POSITION_ERROR
     from ._write import write_atomically
-    from .figures import plot
-    from .paper import PAPER_POSITION_ERROR
 
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
