@@ -7,7 +7,7 @@ import pytest
 
 import cobot_ik as ck
 from cobot_ik import closed_form as cf
-from cobot_ik.core import _vec
+from cobot_ik.core import _stacks
 
 from helpers import make_random_robot, random_q
 
@@ -177,7 +177,7 @@ def test_sort0_sorts_with_its_payload(n):
     keys = rng.normal(size=(n, 40))
     keys[: n // 2, :5] = 0.5  # ties
     payload = np.arange(n)[:, None] + np.zeros((1, 40), np.int64)
-    sorted_keys, sorted_payload = _vec.sort0(jnp.asarray(keys), jnp.asarray(payload))
+    sorted_keys, sorted_payload = _stacks.sort0(jnp.asarray(keys), jnp.asarray(payload))
     np.testing.assert_array_equal(np.asarray(sorted_keys), np.sort(keys, axis=0))
     np.testing.assert_array_equal(
         np.take_along_axis(keys, np.asarray(sorted_payload), axis=0), np.sort(keys, axis=0)
@@ -187,8 +187,10 @@ def test_sort0_sorts_with_its_payload(n):
 def test_scan0_and_first_min0_equal_numpy():
     rng = np.random.default_rng(0)
     x = rng.integers(0, 3, size=(24, 17))
-    np.testing.assert_array_equal(np.asarray(_vec.scan0(jnp.add, jnp.asarray(x), 0)), x.cumsum(0))
+    np.testing.assert_array_equal(
+        np.asarray(_stacks.scan0(jnp.add, jnp.asarray(x), 0)), x.cumsum(0)
+    )
     y = rng.integers(0, 4, size=(9, 30)).astype(float)
-    low, at = _vec.first_min0(jnp.asarray(y))
+    low, at = _stacks.first_min0(jnp.asarray(y))
     np.testing.assert_array_equal(np.asarray(at), np.argmin(y, axis=0))
     np.testing.assert_array_equal(np.asarray(low), y.min(axis=0))

@@ -27,6 +27,7 @@ from ..core import _math
 from ..core import _vec as v
 from ..core._batch import aligned_call
 from ..core._programs import program
+from ..core._stacks import first_min0, scan0, shift, sort0
 from . import _checks
 from ._limit_roots import limit_roots
 from ._srs import BRANCH_VARIANT, PI
@@ -105,10 +106,10 @@ def _rows(x: jax.Array) -> jax.Array:
 def arcs(robot: Robot, k: Coefficients) -> Arcs:
     """The sorted limit roots of the coefficients' poses and the arcs between them."""
     roots, flips = limit_roots(robot, k)
-    r, flip = v.sort0(jnp.where(flips >= 0, roots, FAR), flips.astype(jnp.int8))
+    r, flip = sort0(jnp.where(flips >= 0, roots, FAR), flips.astype(jnp.int8))
     n = jnp.sum(r < FAR, axis=0, dtype=jnp.int32)
     i = _rows(r)
-    end = jnp.where(i + 1 < n, v.shift(r, -1, FAR), r[:1] + 2 * PI)
+    end = jnp.where(i + 1 < n, shift(r, -1, FAR), r[:1] + 2 * PI)
     middle = jnp.where(i < n, 0.5 * (r + end), 0.0)
     return Arcs(*v.materialize((r, end, middle, flip, n)))
 
@@ -122,7 +123,7 @@ def arc_states(robot: Robot, k: Coefficients, a: Arcs) -> jax.Array:
     parity of the crossings between the two arcs (each root flips one variant's bit).
     """
     i = _rows(a.start)
-    _, longest = v.first_min0(-jnp.where(i < a.n, a.end - a.start, -1.0))
+    _, longest = first_min0(-jnp.where(i < a.n, a.end - a.start, -1.0))
     longest = longest[None]
     ref = jnp.where(a.n == 0, 0.0, jnp.take_along_axis(a.middle, longest, axis=0)[0])
     s, c = _math.sincos(ref)
@@ -136,7 +137,7 @@ def arc_states(robot: Robot, k: Coefficients, a: Arcs) -> jax.Array:
     # Crossings in roots 1..k (root 0 separates arc n - 1 from arc 0).
     flip = a.flip.astype(jnp.int32)
     crossing = jnp.where((flip >= 0) & (i > 0), jnp.left_shift(1, jnp.maximum(flip, 0)), 0)
-    parity = v.scan0(jnp.bitwise_xor, crossing, 0)
+    parity = scan0(jnp.bitwise_xor, crossing, 0)
     at_ref = jnp.take_along_axis(parity, longest, axis=0)
     return v.materialize(parity ^ at_ref ^ ref_state[None])
 
@@ -201,8 +202,8 @@ def run_marks(a: Arcs, arc_ok: jax.Array) -> RunMarks:
     # Round the circle: arc 0 follows arc n - 1.
     last_arc = jnp.maximum(n - 1, 0)[None]
     ok_last = jnp.take_along_axis(ok, jnp.broadcast_to(last_arc, ok[:1].shape), axis=0)
-    before = jnp.where(i == 0, ok_last & (n > 0), v.shift(ok, 1, False))
-    after = jnp.where(i == n - 1, ok[:1], v.shift(ok, -1, False))
+    before = jnp.where(i == 0, ok_last & (n > 0), shift(ok, 1, False))
+    after = jnp.where(i == n - 1, ok[:1], shift(ok, -1, False))
     starts, stops = ok & ~before, ok & ~after
     whole = ok[0] & (~jnp.any(starts, axis=0) | (n == 0))
     return RunMarks(ok, starts & ~whole, stops & ~whole, whole)
@@ -213,8 +214,8 @@ def runs(a: Arcs, arc_ok: jax.Array) -> Runs:
     k >= n ignored; axes between the first and the batch axes, e.g. branches, allowed)."""
     m = run_marks(a, arc_ok)
     index = _rows(m.ok).astype(jnp.int8)
-    first = v.scan0(jnp.maximum, jnp.where(m.start, index, -1).astype(jnp.int8), -1)
-    last = v.scan0(jnp.minimum, jnp.where(m.stop, index, ROOTS).astype(jnp.int8), ROOTS, True)
+    first = scan0(jnp.maximum, jnp.where(m.start, index, -1).astype(jnp.int8), -1)
+    last = scan0(jnp.minimum, jnp.where(m.stop, index, ROOTS).astype(jnp.int8), ROOTS, True)
     # Arcs before the first start belong to the run that comes round from the last start, and
     # arcs after the last stop to the run that goes round to the first stop.
     last_start, first_stop = first[-1:], last[:1]
@@ -314,7 +315,7 @@ def widest_run(a: Arcs, states: jax.Array, live: jax.Array) -> Widest:
     lo = jnp.take_along_axis(lo, branch[None], axis=0)[0]
     hi = jnp.take_along_axis(a.end, (best // 8)[None], axis=0)[0]
     any_whole = jnp.any(whole, axis=0)
-    _, whole_branch = v.first_min0(jnp.where(whole, 0, 1).astype(jnp.int8))
+    _, whole_branch = first_min0(jnp.where(whole, 0, 1).astype(jnp.int8))
     branch = jnp.where(any_whole, whole_branch, branch).astype(jnp.int32)
     return Widest(widest, lo, hi, branch, any_whole)
 
@@ -322,7 +323,7 @@ def widest_run(a: Arcs, states: jax.Array, live: jax.Array) -> Widest:
 def intervals(a: Arcs, r: Runs) -> SwivelIntervals:
     """The runs as `SwivelIntervals`: one slot per run, in the order of their starts."""
     _, hi = run_ends(a, r.first, r.last, r.whole)
-    slot = v.scan0(jnp.add, r.start.astype(jnp.int8), 0) - 1  # (ROOTS, ...)
+    slot = scan0(jnp.add, r.start.astype(jnp.int8), 0) - 1  # (ROOTS, ...)
     j = jnp.arange(MAX_INTERVALS, dtype=jnp.int8).reshape((MAX_INTERVALS,) + (1,) * slot.ndim)
     here = r.start[None] & (slot[None] == j)  # (12, ROOTS, ...)
     lo = jnp.sum(jnp.where(here, a.start[None], 0.0), axis=1)

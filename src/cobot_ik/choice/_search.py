@@ -59,6 +59,7 @@ from ..arm.robot import Robot
 from ..core import _math
 from ..core import _vec as v
 from ..core._batch import map_in_chunks
+from ..core._stacks import first_min0
 from ..objectives import joint_terms, of_joints
 
 STENCIL = np.array([-4.0, -1.0, -0.25, 0.0, 0.25, 1.0, 4.0])
@@ -238,7 +239,7 @@ def _starts(robot: Robot, T, objective, branch, grid: int, restarts: int) -> _St
     rows = jnp.arange(remaining.shape[0], dtype=jnp.int32).reshape((-1,) + (1,) * len(batch))
     picked, lowest = [], []
     for _ in range(restarts):
-        least, best = v.first_min0(remaining)
+        least, best = first_min0(remaining)
         picked.append(best)
         lowest.append(least)
         remaining = jnp.where(rows == best, jnp.inf, remaining)
@@ -283,7 +284,7 @@ def _starts(robot: Robot, T, objective, branch, grid: int, restarts: int) -> _St
         penalty = jnp.stack(
             jnp.broadcast_arrays(*(functools.reduce(jnp.add, _joints_of(terms, b)) for b in slots))
         )  # (S, P, c)
-        _, best = v.first_min0(penalty.reshape((-1, *batch)))
+        _, best = first_min0(penalty.reshape((-1, *batch)))
         b_ = best // points if branch is None else branch
         return take(theta, (best % points)[None])[0], b_.astype(jnp.int32)
 
@@ -378,7 +379,7 @@ def _polish(robot: Robot, objective, starts: _Starts, dtype, steps: int) -> Foun
     best_f = jnp.where(jnp.isfinite(start_value), best_f, jnp.inf)
 
     # 5. The best start.
-    found_value, pick = v.first_min0(best_f)
+    found_value, pick = first_min0(best_f)
     pick = pick[None]
     found_theta = take(best_th, pick)[0]
     found_branch = take(branch_of_start.astype(jnp.int32), pick)[0]
