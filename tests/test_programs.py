@@ -20,7 +20,7 @@ from jax._src import compilation_cache
 import cobot_ik as ck
 from cobot_ik import analytic, kinematics, swivel
 from cobot_ik.choice import _implicit
-from cobot_ik.core import _program_files, _programs
+from cobot_ik.core import _program_files, _program_keys, _programs
 
 Q = np.array([0.3, -0.4, 0.5, -1.1, 0.2, 0.9, -0.3])
 
@@ -279,13 +279,13 @@ def test_a_gradient_runs_kept_programs(cache, monkeypatch):
 
 
 def test_stable_descriptions():
-    assert _programs.stable(ck.limit_cost) == _programs.stable(ck.limit_cost)
-    assert "limit_cost" in _programs.stable(ck.limit_cost)
+    assert _program_keys.stable(ck.limit_cost) == _program_keys.stable(ck.limit_cost)
+    assert "limit_cost" in _program_keys.stable(ck.limit_cost)
     tree = jax.tree.structure(ck.objectives.Nearest(np.zeros(7)))
-    assert "Nearest" in _programs.stable(tree)
+    assert "Nearest" in _program_keys.stable(tree)
     for foreign in (lambda q: q, np.sin, object(), print):
-        with pytest.raises(_programs.Unkeyable):
-            _programs.stable(foreign)
+        with pytest.raises(_program_keys.Unkeyable):
+            _program_keys.stable(foreign)
 
 
 CHILD = textwrap.dedent(
