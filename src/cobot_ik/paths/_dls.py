@@ -31,7 +31,7 @@ from ..arm.robot import Robot
 from ..arm.rotations import frame_angle
 from ..core import _math
 from ..core import _vec as v
-from . import trajectory
+from . import _protocol
 from .integrators import Integrator
 
 __all__ = ["METHODS", "JointLimitAvoidance", "Law", "ManipulabilityIncrease"]
@@ -48,7 +48,7 @@ class Gains(NamedTuple):
 def desired(robot: Robot, path, t):
     """The path's flange pose at t in the paper's frame and its time derivative:
     `((rot7, p7), (rot7_dot, p7_dot))`, rotation columns and positions, struct of arrays."""
-    pose, rate = v.materialize(trajectory.frame_rate(path, t))
+    pose, rate = v.materialize(_protocol.frame_rate(path, t))
     # base⁻¹ · T · tool⁻¹ is linear in T: its derivative is the same map of Ṫ.
     return jax.jvp(lambda pose: remove_base_tool(robot, *pose), (pose,), (rate,))
 

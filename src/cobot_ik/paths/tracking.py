@@ -46,9 +46,9 @@ from ..core._batch import (
 )
 from ..core._programs import program
 from ._dls import METHODS, Gains, JointLimitAvoidance, ManipulabilityIncrease
+from ._protocol import batchable, check_path, cut_paths, pad_paths
 from ._scan import scan_steps
 from .integrators import INTEGRATORS
-from .trajectory import batchable, check_path, cut_paths, pad_paths
 
 __all__ = [
     "DEFAULT_EPS0",
