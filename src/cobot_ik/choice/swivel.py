@@ -45,6 +45,7 @@ from ..core._vec import staged_at_every_size
 from ..objectives import limit_cost
 from . import _implicit, _search
 from ._objective_args import join_objective, per_pose_numbers, split_objective
+from ._swivel_types import Solution, SwivelGrid, SwivelOptimum
 
 __all__ = [
     "DEFAULT_GRID",
@@ -67,63 +68,6 @@ DEFAULT_STEPS = 9
 WIDEST_CHUNK = 2048
 """Poses per chunk of `solve(objective=None)`: 0.89x the time of chunks of 512 and 0.69x that
 of one chunk of 10^4 (same-process A/B on the development machine)."""
-
-
-class SwivelGrid(NamedTuple):
-    """`swivel_grid`'s result: the objective on a grid of swivel angles.
-
-    Attributes:
-        swivel: `(n,)` the grid, rad, `-π + 2π k / n`.
-        value: `(..., n)` objective at each grid angle.
-        q: `(..., n, 7)` the IK solutions, rad.
-        ok: `(..., n)` bool, reached inside the limits.
-    """
-
-    swivel: jax.Array
-    value: jax.Array
-    q: jax.Array
-    ok: jax.Array
-
-
-class SwivelOptimum(NamedTuple):
-    """`optimize_swivel`'s result.
-
-    Attributes:
-        swivel: `(...)` the optimal swivel angle, rad, in (-π, π].
-        q: `(..., 7)` the IK solution at it, rad.
-        value: `(...)` the objective at `q`.
-        ok: `(...)` bool: the pose is reached inside the limits (False only where no swivel
-            angle of the branch is feasible).
-        status: `(...)` int32 `Status` flags of the IK at `swivel`.
-    """
-
-    swivel: jax.Array
-    q: jax.Array
-    value: jax.Array
-    ok: jax.Array
-    status: jax.Array
-
-
-class Solution(NamedTuple):
-    """`solve`'s result: the best configuration over the 8 branches.
-
-    Attributes:
-        q: `(..., 7)` joint angles, rad.
-        ok: `(...)` bool: `q` reaches the pose inside the limits.
-        status: `(...)` int32 `Status` flags; `NO_FEASIBLE_SOLUTION` where no branch and no
-            swivel angle is feasible (then `q` is the candidate of least limit violation).
-        swivel: `(...)` its swivel angle, rad, in (-π, π].
-        branch: `(...)` int32 its branch, 0..7.
-        value: `(...)` the objective at `q`; with `objective=None` the swivel margin, half the
-            width of the feasible interval (rad; π for the whole circle).
-    """
-
-    q: jax.Array
-    ok: jax.Array
-    status: jax.Array
-    swivel: jax.Array
-    branch: jax.Array
-    value: jax.Array
 
 
 # --- the implicit derivative of the optimum -----------------------------------------------------
