@@ -24,6 +24,7 @@ from ..core import _spline as spline
 from ..core import _vec as v
 from ..core._programs import program
 from . import _reachability as reach
+from ._track_types import TrackResult
 
 __all__ = ["RetimeStatus", "Retimed", "retime"]
 
@@ -147,8 +148,6 @@ def retime(
     Under `jit` and `jax.grad`: `duration` is differentiable with respect to `q`, `s` and the
     limits (the derivative of the active constraints' timing; finite everywhere).
     """
-    from .tracking import TrackResult
-
     if isinstance(q, TrackResult):
         if s is not None:
             raise ValueError("give s or a TrackResult (whose times are its s), not both.")
