@@ -60,7 +60,7 @@ def run_solve(args) -> int:
 
     sidecar = [_write.status_path(Path(args.out))] if args.out.lower().endswith(".npy") else []
     inputs = (args.poses, args.seed, args.robot)
-    out = _io.check_output(args.out, (".npy", ".csv"), inputs, also=sidecar)
+    out = _write.check_output(args.out, (".npy", ".csv"), inputs, also=sidecar)
     robot = _robot_file.load_robot(args.robot, args.tip, args.tolerance)
     T = _io.read_poses(args.poses)
     seeds = None if args.seed is None else _io.read_joints(args.seed, len(T))
@@ -171,7 +171,7 @@ def run_track(args) -> int:
     """`cobot-ik track`: read and check the path, track it from the IK of its first pose."""
     from . import _io, _robot_file, _write
 
-    out = _io.check_output(args.out, (".csv", ".npz"), (args.path, args.robot))
+    out = _write.check_output(args.out, (".csv", ".npz"), (args.path, args.robot))
     robot = _robot_file.load_robot(args.robot, args.tip, args.tolerance)
     t, T = _io.read_path(args.path)
 
@@ -311,7 +311,7 @@ def run_retime(args) -> int:
     """`cobot-ik retime`: the fastest timing of a joint path within the robot's limits."""
     from . import _io, _robot_file, _write
 
-    out = _io.check_output(args.out, (".csv", ".npz"), (args.path, args.robot))
+    out = _write.check_output(args.out, (".csv", ".npz"), (args.path, args.robot))
     robot = _robot_file.load_robot(args.robot, args.tip, args.tolerance)
     t, q = _io.read_joint_path(args.path)
     qd_max = _joint_limits(args.qd_max, robot.qd_max, "--qd-max")

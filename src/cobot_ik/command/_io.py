@@ -1,5 +1,5 @@
 """Files of the `cobot-ik` command, input side: poses and paths in, checked. Robot files are
-read by `_robot_file`, outputs written by `_write`.
+read by `_robot_file`, outputs checked and written by `_write`.
 
 Everything here is NumPy and the standard library: input is read and checked completely
 before any JAX computation starts, and every problem raises `InputError` with one sentence
@@ -16,8 +16,6 @@ Input formats (see `cobot-ik solve --help`):
 
 from __future__ import annotations
 
-import os
-import tempfile
 import warnings
 from pathlib import Path
 
@@ -73,44 +71,6 @@ def check_poses(
             i = int(np.argmax(bad))
             raise InputError(f"{where}: {name(i)} is not a rigid transform: {what(i)}.")
     return T
-
-
-def check_output(path: str, formats: tuple[str, ...], inputs=(), also=()) -> Path:
-    """The output path, checked before any work: a known extension, an existing directory in
-    which a file can be created, and neither it nor the files written `also` (a status file
-    beside it) one of the `inputs` (paths; None skipped)."""
-    out = Path(path)
-    if out.suffix.lower() not in formats:
-        raise InputError(
-            f"output {path}: unknown extension {out.suffix or '(none)'!r}; use"
-            f" {' or '.join(formats)}."
-        )
-    if out.is_dir():
-        raise InputError(f"output {path} is a directory.")
-    if not out.parent.is_dir():
-        raise InputError(f"output {path}: directory {out.parent} does not exist.")
-    for target in (out, *map(Path, also)):
-        for given in inputs:
-            if given is not None and _same_file(target, Path(given)):
-                raise InputError(
-                    f"output {target} is the input {given}: it would be overwritten; write"
-                    " to another file."
-                )
-    try:  # (the directory may exist and still refuse files: found now, not after the work)
-        fd, probe = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".probe")
-        os.close(fd)
-        os.unlink(probe)
-    except OSError as err:
-        raise InputError(f"output {path}: cannot write in {out.parent}: {err.strerror}.") from None
-    return out
-
-
-def _same_file(a: Path, b: Path) -> bool:
-    """Whether the paths name one file (the same inode, or the same resolved path)."""
-    try:
-        return os.path.samefile(a, b)
-    except OSError:  # (one of them does not exist yet)
-        return a.resolve() == b.resolve()
 
 
 def _existing(path: str, formats: tuple[str, ...], what: str) -> tuple[Path, str]:

@@ -1,5 +1,6 @@
 """Outputs of the `cobot-ik` command: joint solutions, their status records and tracked
-trajectories, in .npy, .npz or .csv.
+trajectories, in .npy, .npz or .csv. The output path is checked before any work
+(`check_output`).
 
 Outputs are written atomically: to a temporary file in the target's directory, then renamed
 over the target (`os.replace`), so a failure (or SIGINT, SIGTERM: see `cli.main`) never leaves
@@ -19,6 +20,44 @@ from pathlib import Path
 import numpy as np
 
 from ._io import InputError
+
+
+def check_output(path: str, formats: tuple[str, ...], inputs=(), also=()) -> Path:
+    """The output path, checked before any work: a known extension, an existing directory in
+    which a file can be created, and neither it nor the files written `also` (a status file
+    beside it) one of the `inputs` (paths; None skipped)."""
+    out = Path(path)
+    if out.suffix.lower() not in formats:
+        raise InputError(
+            f"output {path}: unknown extension {out.suffix or '(none)'!r}; use"
+            f" {' or '.join(formats)}."
+        )
+    if out.is_dir():
+        raise InputError(f"output {path} is a directory.")
+    if not out.parent.is_dir():
+        raise InputError(f"output {path}: directory {out.parent} does not exist.")
+    for target in (out, *map(Path, also)):
+        for given in inputs:
+            if given is not None and _same_file(target, Path(given)):
+                raise InputError(
+                    f"output {target} is the input {given}: it would be overwritten; write"
+                    " to another file."
+                )
+    try:  # (the directory may exist and still refuse files: found now, not after the work)
+        fd, probe = tempfile.mkstemp(dir=out.parent, prefix=f".{out.name}.", suffix=".probe")
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as err:
+        raise InputError(f"output {path}: cannot write in {out.parent}: {err.strerror}.") from None
+    return out
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether the paths name one file (the same inode, or the same resolved path)."""
+    try:
+        return os.path.samefile(a, b)
+    except OSError:  # (one of them does not exist yet)
+        return a.resolve() == b.resolve()
 
 
 def _umask() -> int:
