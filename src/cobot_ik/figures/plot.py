@@ -40,8 +40,8 @@ from ._plot_time import (
     joint_trajectories,
     new_axes,
     tracking_errors,
-    wrist_path,
 )
+from ._plot_wrist import wrist_path
 
 __all__ = [
     "ERROR_FLOOR",
