@@ -2,7 +2,9 @@
 frame sends them, one in ten out of reach (`View.set_target`: `solve` by the joint-limit cost
 or nearest, then the arm, the elbow circle with `feasible_swivel`, the ghosts with `ik_all`,
 the controls), with a headless Chromium connected where there is one. Prints the median, 95th
-percentile and largest latency, and how many took over 50 ms.
+percentile and largest latency, and how many took over 50 ms; before them, how long the first
+frame took after the imports and the first target after the first frame (a second run of this
+script measures what a user meets on a second run: the programs loaded from the cache).
 
     python benchmarks/view_latency.py [--updates 1000] [--mode limits|nearest]
 """
@@ -15,7 +17,8 @@ import socket
 import sys
 import time
 
-import jax
+STARTED = time.perf_counter()
+import jax  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 import numpy as np  # noqa: E402
@@ -25,6 +28,8 @@ from cobot_ik import view  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
 from helpers import headless_chromium  # noqa: E402  (the test's browser)
+
+IMPORTED = time.perf_counter()
 
 
 def connect(url: str):
@@ -43,9 +48,18 @@ def main() -> None:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    shown = view.show(ck.IIWA14, port=port)
+    start = time.perf_counter()
+    shown = view.show(ck.IIWA14, port=port)  # returns with its first frame drawn
+    first_frame = time.perf_counter() - start
     driver = connect(shown.url)
     try:
+        start = time.perf_counter()
+        shown.set_target(shown.T)  # waits for solve's program of the mode in use
+        first_drag = time.perf_counter() - start
+        print(
+            f"first frame {first_frame:.2f} s after import (the controls with it), the first"
+            f" target solved {first_drag:.2f} s after it ({IMPORTED - STARTED:.2f} s of imports)"
+        )
         shown.set_mode(args.mode)
         T0 = shown.T.copy()
         angle = np.linspace(0, 4 * np.pi, args.updates)
