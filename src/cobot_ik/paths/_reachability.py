@@ -74,7 +74,26 @@ def _bands(dq0, ddq0, dq1, ddq1, d, qdd_max):
     return a * scale, b * scale
 
 
-def limit_x(dq, ddq, delta, qd_max, qdd_max) -> jax.Array:
+SMALL_BATCH = 32
+"""Batches of at most this many paths compute the bands of every stage once, before the loops
+(`stage_bands`: arrays `(N + 1, 14, B)`, small for such a batch), so that a loop's step reads
+them instead of computing them, and `limit_x` is one vectorised pass instead of its loop; the
+results are the same bit for bit. The passes over 1,001 samples, old against new in one run on
+a loaded 2-core machine: one path 4.75 -> 2.68 ms, 4 paths 9.9 -> 6.7, 16 paths 21.8 -> 15.4,
+32 paths 16.1 -> 12.3; but 48 paths 19.4 -> 33.0 and 64 paths 44.7 -> 67.9 ms (the bands, 11 MB
+at 48 paths, leave the cache), so larger batches compute them in the steps."""
+
+
+def stage_bands(dq, ddq, delta, qdd_max) -> tuple[jax.Array, jax.Array]:
+    """`alpha`, `beta` `(N + 1, 14, B)`: `_bands` of every stage and its next (the last stage
+    with itself, `d = 0`)."""
+    d = jnp.broadcast_to(delta, (dq.shape[0] - 1, dq.shape[-1]))[:, None]
+    inner = _bands(dq[:-1], ddq[:-1], dq[1:], ddq[1:], d, qdd_max)
+    last = _bands(dq[-1:], ddq[-1:], dq[-1:], ddq[-1:], jnp.zeros_like(d[:1]), qdd_max)
+    return tuple(jnp.concatenate([x, y]) for x, y in zip(inner, last, strict=True))
+
+
+def limit_x(dq, ddq, delta, qd_max, qdd_max, bands=None) -> jax.Array:
     """`(N + 1, B)` the largest `x_i` from which some `u_i` meets every acceleration band of
     the interval `[s_i, s_(i+1)]` and the velocity bound `x_i ≤ (qd_max_j / q'_ij)²`, at most
     `x_max` (0 is always allowed: u = 0).
@@ -82,7 +101,10 @@ def limit_x(dq, ddq, delta, qd_max, qdd_max) -> jax.Array:
     Two bands meet at `x` when `|β_j α_k - β_k α_j| x ≤ α_j + α_k`, and a band with `α = 0`
     alone bounds `|β| x ≤ 1`: the bound is `1 / max(ratios)` over the 91 pairs, the velocity
     bound `max_j (q'_ij / qd_max_j)²` among them. Computed `CHUNK` stages at a time (a loop),
-    so that the bands of a chunk stay in the cache instead of 28 arrays the size of the path."""
+    so that the bands of a chunk stay in the cache instead of 28 arrays the size of the path;
+    from `bands` (`stage_bands`) where given, in one pass."""
+    if bands is not None:
+        return _limit_of(*bands, dq, qd_max)
     n = dq.shape[0]
     d = jnp.broadcast_to(delta, (n - 1, dq.shape[-1]))
     last = _limit_rows(dq[-1:], ddq[-1:], dq[-1:], ddq[-1:], jnp.zeros_like(d[:1]), qd_max, qdd_max)
@@ -113,7 +135,12 @@ CHUNK = 16
 def _limit_rows(dq0, ddq0, dq1, ddq1, d, qd_max, qdd_max):
     """`limit_x` of the stages `(r, 7, B)` whose next stages are `dq1`, `ddq1`, `d (r, B)`
     apart."""
-    alpha, beta = _bands(dq0, ddq0, dq1, ddq1, d[:, None], qdd_max)  # (r, 14, B)
+    return _limit_of(*_bands(dq0, ddq0, dq1, ddq1, d[:, None], qdd_max), dq0, qd_max)
+
+
+def _limit_of(alpha, beta, dq0, qd_max):
+    """`limit_x` of the stages of bands `alpha`, `beta` `(r, 14, B)` and path derivative
+    `dq0 (r, 7, B)`."""
     worst = _pair_bound(alpha, beta)
     limited = qd_max < jnp.inf
     ratio = dq0 / jnp.where(limited & (qd_max > 0), qd_max, 1.0)
@@ -192,11 +219,12 @@ def _reach(alpha, beta, lo1, hi1, d):
     return jnp.maximum(jnp.max(lo, axis=0), 0.0), jnp.min(hi, axis=0)
 
 
-def controllable(dq, ddq, delta, qdd_max, top, end_x):
+def controllable(dq, ddq, delta, qdd_max, top, end_x, bands=None):
     """The controllable sets `K_i = [lo_i, hi_i]` `(N + 1, B)` backwards from `K_N = {end_x}`
     (`end_x (B,)`), and `feasible (N + 1, B)`: whether `K_i` is non-empty (false from the first
     empty set back to the start; an empty set is replaced by its upper end, so that the pass
-    goes on with finite numbers). `top (N + 1, B)` is `limit_x`."""
+    goes on with finite numbers). `top (N + 1, B)` is `limit_x`; `bands` (`stage_bands`) the
+    stages' bands where computed before."""
     end = jnp.broadcast_to(end_x, top[-1].shape).astype(top.dtype)
     ok_end = end <= top[-1] + slack(top[-1])
     end = jnp.minimum(end, top[-1])
@@ -208,7 +236,7 @@ def controllable(dq, ddq, delta, qdd_max, top, end_x):
         (lo, hi, ok), (lo1, hi1, ok1, dq1, ddq1) = carry
         i = dq.shape[0] - 2 - k
         dq0, ddq0, d = at(dq, i), at(ddq, i), at(d_all, i)
-        alpha, beta = _bands(dq0, ddq0, dq1, ddq1, d, qdd_max)
+        alpha, beta = _step_bands(bands, i, dq0, ddq0, dq1, ddq1, d, qdd_max)
         lo0, hi0 = _reach(alpha, beta, lo1, hi1, d)
         hi0 = jnp.minimum(hi0, at(top, i))
         ok0 = ok1 & (lo0 <= hi0 + slack(jnp.maximum(lo0, hi0)))
@@ -224,6 +252,13 @@ def controllable(dq, ddq, delta, qdd_max, top, end_x):
     return lo, hi, ok
 
 
+def _step_bands(bands, i, dq0, ddq0, dq1, ddq1, d, qdd_max):
+    """The bands of stage `i` (`(14, B)`): read from `bands` where given, else computed."""
+    if bands is None:
+        return _bands(dq0, ddq0, dq1, ddq1, d, qdd_max)
+    return tuple(jax.lax.dynamic_index_in_dim(x, i, keepdims=False) for x in bands)
+
+
 def _largest_u(alpha, beta, x):
     """The largest `u` that meets the bands at `x`: `min_k (1 - β_k x) / α_k` (α > 0)."""
     free = alpha == 0
@@ -231,7 +266,7 @@ def _largest_u(alpha, beta, x):
     return jnp.min(jnp.where(free, jnp.inf, bound), axis=0)
 
 
-def greedy(dq, ddq, delta, qdd_max, lo, hi, start_x):
+def greedy(dq, ddq, delta, qdd_max, lo, hi, start_x, bands=None):
     """The fastest profile through the controllable sets: from `x_0 = start_x` (clamped into
     `K_0`), at each stage the largest `u_i` allowed, `x_(i+1) = x_i + 2 Δ_i u_i` (clamped into
     `K_(i+1)` against rounding). Returns `x (N + 1, B)` and `u (N, B)`."""
@@ -244,7 +279,7 @@ def greedy(dq, ddq, delta, qdd_max, lo, hi, start_x):
         xs, us, x, dq0, ddq0 = carry
         dq1, ddq1, d = at(dq, i + 1), at(ddq, i + 1), at(d_all, i)
         lo1, hi1 = at(lo, i + 1), at(hi, i + 1)
-        alpha, beta = _bands(dq0, ddq0, dq1, ddq1, d, qdd_max)
+        alpha, beta = _step_bands(bands, i, dq0, ddq0, dq1, ddq1, d, qdd_max)
         u = jnp.minimum(_largest_u(alpha, beta, x), (hi1 - x) / (2 * d))
         x1 = jnp.clip(x + 2 * d * u, lo1, hi1)
         xs = jax.lax.dynamic_update_index_in_dim(xs, x1, i + 1, 0)

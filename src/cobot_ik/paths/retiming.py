@@ -289,11 +289,13 @@ def _retime(q, s, qd_max, qdd_max, start, end) -> Retimed:
     slopes = spline.not_a_knot_slopes(s[:, None], q)  # (n, 7, B)
     curvature = spline.knot_second_derivatives(s[:, None], q, slopes)
     delta = jnp.diff(s, axis=0)
-    top = reach.limit_x(slopes, curvature, delta, qd_max, qdd_max)
-    lo, hi, feasible = reach.controllable(slopes, curvature, delta, qdd_max, top, end * end)
+    small = size <= reach.SMALL_BATCH
+    bands = reach.stage_bands(slopes, curvature, delta, qdd_max) if small else None
+    top = reach.limit_x(slopes, curvature, delta, qd_max, qdd_max, bands)
+    lo, hi, feasible = reach.controllable(slopes, curvature, delta, qdd_max, top, end * end, bands)
     start_x = start * start
     start_ok = start_x <= hi[0] + reach.slack(hi[0])
-    x, u = reach.greedy(slopes, curvature, delta, qdd_max, lo, hi, start_x)
+    x, u = reach.greedy(slopes, curvature, delta, qdd_max, lo, hi, start_x, bands)
 
     sd = v.safe_sqrt(x)  # (n, B); (a zero derivative at rest, not an infinite one)
     speeds = sd[:-1] + sd[1:]
