@@ -366,7 +366,10 @@ def test_a_urdfs_negative_velocity_is_refused_not_read_as_none(speed):
 
 
 @pytest.mark.parametrize("joint_range", ["2.0944 -2.0944", "nan 2.0944", "1 1"])
-def test_an_mjcfs_unusable_range_is_refused_not_read_as_unlimited(joint_range):
+def test_an_mjcfs_unusable_range_is_refused_not_read_as_unlimited(
+    joint_range, tmp_path, monkeypatch
+):
+    monkeypatch.chdir(tmp_path)  # (MuJoCo writes MUJOCO_LOG.TXT where it runs, for a NaN)
     text = menagerie_style_mjcf().replace('range="-2.0944 2.0944"', f'range="{joint_range}"')
     low, high = (float(x) for x in joint_range.split())
     with pytest.raises(ValueError, match=rf"joint 'joint2' has range=\"{low:g} {high:g}\"; lower"):
