@@ -12,22 +12,23 @@ EXAMPLE = re.compile(r"```python\n(.*?)```(?:\n```\n(.*?)```)?", flags=re.S)
 """A python block, and the plain block right after it: the output it prints."""
 
 
-def run_examples(page: pathlib.Path, capsys) -> list[tuple[str, str]]:
-    """Run each python block of `page` in a namespace of its own; `(printed, shown)` per
-    block that shows its output in a plain block after it."""
-    shown = []
+def run_examples(page: pathlib.Path, capsys) -> tuple[str, list[tuple[str, str]]]:
+    """Run each python block of `page` in a namespace of its own: what they all printed, and
+    `(printed, shown)` for each block that shows its output in a plain block after it."""
+    capsys.readouterr()
+    printed, shown = [], []
     for code, output in EXAMPLE.findall(page.read_text()):
-        capsys.readouterr()
         exec(compile(code, str(page.relative_to(ROOT)), "exec"), {})
+        printed.append(capsys.readouterr().out)
         if output:
-            shown.append((capsys.readouterr().out, output))
-    return shown
+            shown.append((printed[-1], output))
+    return "".join(printed), shown
 
 
 def test_readme_examples_run(capsys):
-    shown = run_examples(ROOT / "README.md", capsys)
-    printed = "".join(out for out, _ in shown) + capsys.readouterr().out
+    printed, shown = run_examples(ROOT / "README.md", capsys)
     assert "2.598 s instead of 3 s, worst |qd| / qd_max 1.000" in printed
+    assert "(8, 7)" in printed and "\nTrue True True\n" in printed  # as README's comments say
     for out, output in shown:
         assert out == output
 
@@ -35,7 +36,7 @@ def test_readme_examples_run(capsys):
 @pytest.mark.parametrize("page", [p for p in PAGES[1:] if "```python" in p.read_text()],
                          ids=lambda p: str(p.relative_to(ROOT)))  # fmt: skip
 def test_documentation_examples_run_and_print_what_they_show(page, capsys):
-    for out, output in run_examples(page, capsys):
+    for out, output in run_examples(page, capsys)[1]:
         assert out == output
 
 
