@@ -1,5 +1,5 @@
-"""The package's layout (docs/architecture.md): its parts import one way, with one stated
-exception, and in no cycle; no module imports an underscore name of another; and each public
+"""The package's layout (docs/architecture.md): its parts import one way, without exception,
+and in no cycle; no module imports an underscore name of another; and each public
 module path names the module of its subpackage, the same object.
 
 The imports are read from the sources: every `import` of a module, at its top or inside a
@@ -39,9 +39,10 @@ BELOW["cli"] = {"command", "_version"}
 """What each part of the package (a subpackage, or a module at the top, `cobot_ik` its
 `__init__`) may import besides itself: the layers of docs/architecture.md."""
 
-UPWARDS = {("cobot_ik.arm.robot", "cobot_ik.files.descriptions")}
-"""The imports against the layers, each stated in docs/architecture.md: `Robot.from_urdf` and
-`Robot.from_mjcf` import the readers of robot files when called."""
+UPWARDS: set = set()
+"""The imports against the layers, each stated in docs/architecture.md: none (`Robot.from_urdf`
+and `Robot.from_mjcf` call the readers that `files.descriptions` enters in
+`robot.FILE_READERS`)."""
 
 
 def modules() -> dict[str, Path]:
@@ -89,7 +90,7 @@ def imports() -> list[tuple[str, str, str]]:
 
 def test_the_sources_are_read():
     assert {"cobot_ik.arm.robot", "cobot_ik.choice.swivel", "cobot_ik.cli"} <= set(MODULES)
-    assert ("cobot_ik.arm.robot", "cobot_ik.files.descriptions", "read_urdf") in imports()
+    assert ("cobot_ik.files.descriptions", "cobot_ik.arm.robot", "Robot") in imports()
     assert {part(m) for m in MODULES} <= set(BELOW), "a part of the package not in BELOW"
 
 

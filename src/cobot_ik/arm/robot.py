@@ -142,8 +142,7 @@ class Robot:
         `ValueError` naming the joints; see `cobot_ik.descriptions`. Needs yourdfpy
         (`pip install 'cobot-ik[urdf]'`).
         """
-        from ..files.descriptions import read_urdf
-
+        read_urdf = _reader("urdf")
         return read_urdf(source, tip_link=tip_link, base_link=base_link, tolerance=tolerance).robot
 
     @classmethod
@@ -151,9 +150,21 @@ class Robot:
         """The SRS arm of an MJCF (MuJoCo) file (a path, or its text):
         `descriptions.read_mjcf(...).robot`, `tip` a site or body (default: the chain's last
         body). Needs mujoco (`pip install 'cobot-ik[mjcf]'`)."""
-        from ..files.descriptions import read_mjcf
+        return _reader("mjcf")(source, tip=tip, tolerance=tolerance).robot
 
-        return read_mjcf(source, tip=tip, tolerance=tolerance).robot
+
+FILE_READERS: dict = {}
+"""The readers of robot files by kind (`"urdf"`, `"mjcf"`: `descriptions.read_urdf`,
+`read_mjcf`), entered by `cobot_ik.files.descriptions` when it is imported (the package imports
+it, before any of its modules runs): `Robot.from_urdf` and `from_mjcf` call them, so that the
+arm imports nothing of the layer of robot files above it."""
+
+
+def _reader(kind: str):
+    reader = FILE_READERS.get(kind)
+    if reader is None:  # pragma: no cover (the package imports the readers)
+        raise ImportError(f"no reader of {kind} files: import cobot_ik (its descriptions).")
+    return reader
 
 
 def _leaves_with_keys(robot: Robot):

@@ -26,7 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..arm.robot import Robot, batch_shape
+from ..arm.robot import FILE_READERS, Robot, batch_shape
 from . import _chain, _mjcf, _srs_fit, _urdf
 
 __all__ = ["Description", "NearestSRSWarning", "read_mjcf", "read_urdf", "to_mjcf", "to_urdf"]
@@ -158,3 +158,6 @@ def to_mjcf(robot: Robot) -> str:
     none). `read_mjcf(..., tip="tool")` gives the robot back."""
     origins, axes, (q_min, q_max) = _robot_chain(robot)
     return _mjcf.mjcf_text(origins, axes, q_min, q_max, robot.name)
+
+
+FILE_READERS.update(urdf=read_urdf, mjcf=read_mjcf)  # (Robot.from_urdf, Robot.from_mjcf)
