@@ -269,6 +269,7 @@ def test_a_gradient_runs_kept_programs(cache, monkeypatch):
         monkeypatch.setattr(swivel, "_any_jit", search)
         monkeypatch.setattr(_implicit, "_middle_cotangent", back)
         found.append((np.asarray(grad(T)), counted_search, counted_back))
+        _program_files.wait()  # (a new process starts after the last one wrote its programs)
     (g, *first), (again, *second) = found
     assert [c.lowered for c in first] == [1, 1] and [c.called for c in first] == [0, 0]
     assert [c.lowered for c in second] == [0, 0] and [c.called for c in second] == [0, 0]
