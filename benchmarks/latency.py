@@ -40,6 +40,9 @@ free ones (`parameter`, `constant`, `get-tuple-element`, `tuple`, `bitcast`, `af
 the control flow itself (`while`, `conditional`, `call`), which is counted apart. A kernel in a
 loop body counts once, however many times the loop runs.
 
+Each compiled program is then called directly (its arguments on the device, the result waited
+for; median of 300 calls): the floor under the public call.
+
 Peers: the one-pose figures of `peers.json` (`peers.py`, its own run and venv) beside the table.
 
 Prints markdown tables and writes `--json` (default `benchmarks/latency.json`; none in
@@ -358,19 +361,39 @@ def programs(jax, np, ck) -> dict:
     }
 
 
-def measure_kernels() -> list[dict]:
-    """`count_kernels` of each of `programs`, with its compile time."""
+def measure_kernels(calls: int = 300) -> list[dict]:
+    """`count_kernels` of each of `programs`, with its compile time and the median time of
+    `calls` direct calls of the compiled program (its arguments already on the device, the
+    result waited for: the floor under the public call, which adds its checks, its choice of
+    program and the reading of NumPy input); first a program of one kernel, JAX's own floor."""
     jax, np, ck = _setup()
     from cobot_ik.core import _programs
 
+    floor = {"one kernel: jax.jit(lambda q: q + 1)(q)": (lambda q: q + 1, (np.zeros(7),))}
     rows = []
-    for name, (fn, args) in programs(jax, np, ck).items():
+    for name, (fn, args) in (floor | programs(jax, np, ck)).items():
         start = time.perf_counter()
-        hlo = jax.jit(fn).lower(*args).compile(_programs.SMALL_OPTIONS).as_text()
-        rows.append({"program": name, **count_kernels(hlo)})
+        compiled = jax.jit(fn).lower(*args).compile(_programs.SMALL_OPTIONS)
+        rows.append({"program": name, **count_kernels(compiled.as_text())})
         rows[-1]["compile_s"] = time.perf_counter() - start
-        print(f"  {name}: {rows[-1]['fusion']} fusions, {rows[-1]['other']} other", flush=True)
+        rows[-1]["direct_us"] = _direct_us(jax, compiled, args, calls)
+        print(
+            f"  {name}: {rows[-1]['fusion']} fusions, {rows[-1]['other']} other,"
+            f" {rows[-1]['direct_us']:.1f} µs a direct call",
+            flush=True,
+        )
     return rows
+
+
+def _direct_us(jax, compiled, args, calls: int) -> float:
+    """Median µs of `compiled(*args)` with `args` on the device, waited for (after 20 calls)."""
+    args = jax.device_put(args)
+    times = []
+    for _ in range(calls + 20):
+        t = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        times.append(time.perf_counter() - t)
+    return statistics.median(times[20:]) * 1e6
 
 
 # --- peers, report ------------------------------------------------------------------------------
@@ -400,7 +423,7 @@ def measure(quick: bool = False, pairs: int | None = None, names=None, kernels=T
     report["calls"] = measure_calls(quick, pairs, names)
     if kernels:
         print("## latency: kernels of the compiled one-pose programs", flush=True)
-        report["kernels"] = measure_kernels()
+        report["kernels"] = measure_kernels(30 if quick else 300)
     report["peers"] = peers()
     return report
 
@@ -454,14 +477,15 @@ def calls_table(rows: list[dict]) -> str:
 def kernels_table(rows: list[dict]) -> str:
     lines = [
         "| program (one pose, float64) | fusions | other kernels | kernels | while loops"
-        " | conditionals | other kernels, by opcode |",
-        "|---|---:|---:|---:|---:|---:|---|",
+        " | conditionals | called directly | other kernels, by opcode |",
+        "|---|---:|---:|---:|---:|---:|---:|---|",
     ]
     for r in rows:
         ops = ", ".join(f"{k} {v}" for k, v in r["other_ops"].items())
+        direct = "-" if r.get("direct_us") is None else _us(r["direct_us"])
         lines.append(
             f"| {r['program']} | {r['fusion']} | {r['other']} | {r['fusion'] + r['other']}"
-            f" | {r['while']} | {r['conditional']} | {ops} |"
+            f" | {r['while']} | {r['conditional']} | {direct} | {ops} |"
         )
     return "\n".join(lines)
 
@@ -514,7 +538,9 @@ def markdown(report: dict) -> str:
             ".compile(_programs.SMALL_OPTIONS)`, XLA CPU, the options of the library's own"
             " one-pose programs): the `fusion` instructions and the other non-free ones of"
             " ENTRY and of the loop and conditional bodies, each counted once (the rule in"
-            " `latency.py`).",
+            " `latency.py`); called directly: the median time of the compiled program called"
+            " with its arguments on the device, the result waited for (the floor under the"
+            " public call; the first row is a program of one kernel, JAX's own floor).",
             "",
             kernels_table(report["kernels"]),
         ]
