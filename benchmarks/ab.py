@@ -5,7 +5,8 @@
 Copies `src/cobot_ik` of git revision REV into a temporary folder as the package
 `cobot_ik_ref`, then times the same calls on both (float64, iiwa 14 or the paper's arm):
 fk and ik on 10^4 and 10^6 poses, ik_all on 10^5, solve on 10^4 (limit objective and
-`objective=None`), and track on 1,000 paths of 3,001 steps. Each repeat runs the new call and
+`objective=None`), track on 1,000 paths of 3,001 steps, and retime on 1,000 spline paths of
+1,001 samples and on one. Each repeat runs the new call and
 the reference's one after the other, so that load on a shared machine hits both alike; medians
 are reported, with the ratio of times (new / reference: below 1 is faster). A change is "within
 5%" where every ratio is below 1.05. Also: a user's path class (`UserLine`, public names only,
@@ -36,7 +37,7 @@ sys.path.insert(0, os.path.dirname(__file__))
 from common import machine  # noqa: E402
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
-from helpers import UserLine  # noqa: E402  (the test's user path class)
+from helpers import UserLine, spline_paths  # noqa: E402  (the tests' path class and paths)
 
 
 def reference_package(rev: str):
@@ -94,6 +95,7 @@ def main() -> None:
     q = rng.uniform(robot.q_min, robot.q_max, (1_000_000, 7))
     T, th = np.asarray(ck.fk(robot, q)), rng.uniform(-3, 3, 1_000_000)
     paths, paths_ref = lines(ck, 1000), lines(ref, 1000)
+    retimed = spline_paths(robot, 1000, 1001, seed=7)  # (the retiming benchmark's paths)
     cases = {  # name: (calls on (module, robot, paths), elements)
         "fk, 10^6 configurations": (lambda m, r, p: m.fk(r, q), 1e6),
         "ik, 10^4 poses": (lambda m, r, p: m.ik(r, T[:10_000], th[:10_000]), 1e4),
@@ -106,6 +108,14 @@ def main() -> None:
         "solve, 100 poses": (lambda m, r, p: m.solve(r, T[:100]), 100),
         "optimize_swivel, 1,000 poses": (lambda m, r, p: m.optimize_swivel(r, T[:1000]), 1e3),
         "track, 1,000 paths x 3,001 steps": (lambda m, r, p: m.track(m.PAPER_ARM, p), 3.001e6),
+        "retime, 1,000 paths x 1,001 samples": (
+            lambda m, r, p: m.retime(r, retimed[0], s=retimed[1], qdd_max=np.full(7, 4.0)),
+            1e3,
+        ),
+        "retime, one path": (
+            lambda m, r, p: m.retime(r, retimed[0][0], s=retimed[1], qdd_max=np.full(7, 4.0)),
+            1,
+        ),
     }
     rows = [
         f"`python benchmarks/ab.py {args.rev}`, {machine()}; medians of {args.repeats}"

@@ -131,6 +131,54 @@ def test_a_batch_is_its_paths_one_by_one(dtype, shape):
     assert np.all(np.abs(np.asarray(r.qd)) <= QD_MAX * (1 + 10 * np.finfo(dtype).eps ** 0.5))
 
 
+@pytest.mark.parametrize("per_path", [False, True])
+def test_a_large_batch_in_pieces_is_the_one_program(per_path):
+    """Above `retiming.PIECE` paths the public call runs pieces of the batch on the cores and
+    joins them; the program under `jit` loops over chunks: the same numbers to the last bits
+    (two programs, compiled apart), field by field, with a grid, limits and end speeds shared
+    or given per path."""
+    from cobot_ik.paths import retiming
+
+    count = 141  # (a batch (47, 3): two pieces and a last one shifted back)
+    assert 2 * retiming.PIECE < count < 3 * retiming.PIECE
+    q, s = spline_paths(count, 41, seed=3)
+    q = q.reshape((47, 3, 41, 7))
+    kwargs = {"s": s, "qdd_max": QDD_MAX}
+    if per_path:
+        rng = np.random.default_rng(4)
+        grids = np.cumsum(rng.uniform(0.5, 1.5, (*q.shape[:-2], 41)), axis=-1)
+        kwargs = {
+            "s": grids - grids[..., :1],
+            "qd_max": QD_MAX * rng.uniform(0.5, 1.0, (*q.shape[:-2], 7)),
+            "qdd_max": QDD_MAX,
+            "start_speed": 0.0,
+            "end_speed": rng.uniform(0.0, 0.01, q.shape[:-2]),
+        }
+    pieces = ck.retime(ROBOT, q, **kwargs)
+    whole = jax.jit(lambda q: ck.retime(ROBOT, q, **kwargs))(q)
+    assert np.all(np.asarray(pieces.ok))
+    for name, a, b in zip(ck.Retimed._fields, pieces, whole, strict=True):
+        assert a.shape == b.shape and a.dtype == b.dtype, name
+        assert isinstance(a, jax.Array), name
+        a, b = np.asarray(a), np.asarray(b)  # (two programs: rounding apart, ~1e-15 of a field)
+        scale = float(np.max(np.abs(b[np.isfinite(b)]), initial=0.0)) if b.dtype.kind == "f" else 0
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-13 * scale, err_msg=name)
+    one = ck.retime(ROBOT, q.reshape((-1, 41, 7))[-1], **{**kwargs, **_last(kwargs)})
+    np.testing.assert_allclose(float(one.duration), np.asarray(pieces.duration).ravel()[-1])
+
+
+def _last(kwargs: dict) -> dict:
+    """The arguments of the last path of a batch (per-path ones cut to it)."""
+    out = {}
+    for k, x in kwargs.items():
+        x = np.asarray(x)
+        if k in ("s", "qd_max") and x.ndim > 1:
+            out[k] = x.reshape((-1, x.shape[-1]))[-1]
+        elif k == "end_speed" and x.ndim > 0:
+            out[k] = x.ravel()[-1]
+    return out
+
+
 def test_speeds_at_the_ends_and_a_grid_of_its_own():
     s = np.cumsum(np.random.default_rng(5).uniform(0.5, 1.5, 201))
     s -= s[0]

@@ -214,20 +214,41 @@ def cores() -> int:
         return os.cpu_count() or 1
 
 
-def parts(rows: int, leaves: Sequence) -> int:
-    """How many parts to run `rows` batch rows in: 1 inside a `jit` trace, or unless every leaf
-    is a concrete array on a single CPU device (NumPy, or a `jax.Array` placed there) and there
-    are at least `MIN_ROWS` rows a part; at most one part a core."""
+def on_the_cpu(leaves: Sequence) -> bool:
+    """Whether every leaf is a concrete array on a single CPU device (NumPy, or a `jax.Array`
+    placed there), outside any `jit` trace, with the CPU as JAX's default backend: where a
+    batch may be cut into parts run from threads of this process."""
     for x in leaves:
         if isinstance(x, jax.core.Tracer):
-            return 1
+            return False
         if isinstance(x, jax.Array) and (
             len(x.devices()) != 1 or next(iter(x.devices())).platform != "cpu"
         ):
-            return 1
-    if jax.default_backend() != "cpu" or isinstance(jnp.zeros(()), jax.core.Tracer):
-        return 1  # (an array made here is a tracer while `jit` traces: the parts would leak)
+            return False
+    # (an array made here is a tracer while `jit` traces: the parts would leak)
+    return jax.default_backend() == "cpu" and not isinstance(jnp.zeros(()), jax.core.Tracer)
+
+
+def parts(rows: int, leaves: Sequence) -> int:
+    """How many parts to run `rows` batch rows in: 1 unless `on_the_cpu(leaves)` and there are
+    at least `MIN_ROWS` rows a part; at most one part a core."""
+    if not on_the_cpu(leaves):
+        return 1
     return max(1, min(cores(), rows // MIN_ROWS))
+
+
+def host_array(shape: tuple, dtype) -> np.ndarray:
+    """An uninitialised NumPy array whose data is aligned as XLA's CPU client wants it (64
+    bytes), so that `jax.device_put` takes it as a `jax.Array` without a copy (it then owns it:
+    write it before, never after)."""
+    dtype = np.dtype(dtype)
+    size = math.prod(shape) * dtype.itemsize
+    raw = np.empty(size + _ALIGN, np.uint8)
+    start = -raw.ctypes.data % _ALIGN
+    return raw[start : start + size].view(dtype).reshape(shape)
+
+
+_ALIGN = 64
 
 
 def map_parts(fn: Callable, args: Sequence[tuple], key: Hashable) -> list:

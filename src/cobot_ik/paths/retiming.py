@@ -22,6 +22,7 @@ from ..arm import _checks
 from ..arm.robot import Robot
 from ..core import _spline as spline
 from ..core import _vec as v
+from ..core._batch import host_array, map_in_chunks, map_parts, on_the_cpu, signature
 from ..core._programs import program
 from . import _reachability as reach
 from ._track_types import TrackResult
@@ -183,12 +184,11 @@ def retime(
             f" {qd_max.shape[:-1]}, qdd_max {qdd_max.shape[:-1]}, start_speed {start.shape}"
             f" and end_speed {end.shape} do not broadcast."
         ) from None
-    concrete = _checks.is_concrete(*args)
-    if concrete:
-        _check_values(*args)
-    out = _retime(*args)
-    if concrete:
-        _explain(out, start)
+    if not _checks.is_concrete(*args):
+        return _retime(*args)
+    _check_values(*args)
+    out = _in_pieces(args) if on_the_cpu(args) else _retime(*args)
+    _explain(out, start)
     return out
 
 
@@ -263,8 +263,59 @@ def _valid(q, s, qd_max, qdd_max, start, end) -> jax.Array:
     return ok
 
 
+PIECE = 64
+"""Paths retimed by one program at a time in a larger batch: outside `jit` on the CPU, pieces
+of `PIECE` paths (the last one shifted back to end at the last path) run on the cores from a
+thread each (`_batch.map_parts`), all through the one program of `PIECE` paths; under `jit`,
+a loop over chunks of `PIECE` paths inside the program (`_batch.map_in_chunks`), for a batch of
+more than `2 * PIECE`. A piece's arrays stay small enough to be reused from one piece to the
+next, where those of the whole batch (some 450 MB for 1,000 paths of 1,001 samples) were
+allocated and first touched at every call. 1,000 paths of 1,001 samples, the old call against
+the pieces, on 2 cores: see `benchmarks/results.md` (retiming)."""
+
+_CORE_NDIMS = (2, 1, 1, 1, 0, 0)  # (q, s, qd_max, qdd_max, start, end)
+
+
+def _in_pieces(args: tuple) -> Retimed:
+    """`_retime(*args)` of concrete arguments, a batch of more than `PIECE` paths in pieces on
+    the cores (`PIECE`), joined into NumPy-made arrays that JAX takes without a copy."""
+    shapes = [a.shape[: a.ndim - k] for a, k in zip(args, _CORE_NDIMS, strict=True)]
+    batch = jnp.broadcast_shapes(*shapes)
+    size = math.prod(batch)
+    if size <= PIECE:
+        return _retime(*args)
+    flat = [
+        np.broadcast_to(a, (*batch, *a.shape[a.ndim - k :])).reshape((size, *a.shape[a.ndim - k :]))
+        if shape
+        else a
+        for a, k, shape in zip(args, _CORE_NDIMS, shapes, strict=True)
+    ]
+    starts = [*range(0, size - PIECE, PIECE), size - PIECE]
+    pieces = [
+        tuple(a[i : i + PIECE] if shape else a for a, shape in zip(flat, shapes, strict=True))
+        for i in starts
+    ]
+    done = map_parts(_retime, pieces, ("retime", signature(pieces[0])))
+    joined = []
+    for field in zip(*done, strict=True):
+        first = np.asarray(field[0])
+        out = host_array((size, *first.shape[1:]), first.dtype)
+        for i, x in zip(starts, field, strict=True):
+            out[i : i + PIECE] = np.asarray(x)  # (an overlap rewritten with the same values)
+        joined.append(jax.device_put(out.reshape((*batch, *first.shape[1:]))))
+    return Retimed(*joined)
+
+
 @program
 def _retime(q, s, qd_max, qdd_max, start, end) -> Retimed:
+    args = (q, s, qd_max, qdd_max, start, end)
+    shapes = [a.shape[: a.ndim - k] for a, k in zip(args, _CORE_NDIMS, strict=True)]
+    if math.prod(jnp.broadcast_shapes(*shapes)) <= 2 * PIECE:
+        return _retime_paths(*args)
+    return map_in_chunks(_retime_paths, args, _CORE_NDIMS, PIECE)
+
+
+def _retime_paths(q, s, qd_max, qdd_max, start, end) -> Retimed:
     n = q.shape[-2]
     batch = jnp.broadcast_shapes(
         q.shape[:-2], s.shape[:-1], qd_max.shape[:-1], qdd_max.shape[:-1], start.shape, end.shape
