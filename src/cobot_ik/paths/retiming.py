@@ -170,7 +170,7 @@ def retime(
     end = _checks.float_array(end_speed, "end_speed", dtype)
     args = (q, s, qd_max, qdd_max, start, end)
     try:
-        jnp.broadcast_shapes(
+        batch = jnp.broadcast_shapes(
             q.shape[:-2],
             s.shape[:-1],
             qd_max.shape[:-1],
@@ -187,7 +187,8 @@ def retime(
     if not _checks.is_concrete(*args):
         return _retime(*args)
     _check_values(*args)
-    out = _in_pieces(args) if on_the_cpu(args) else _retime(*args)
+    big = math.prod(batch) > PIECE  # (then, on the CPU, in pieces on the cores)
+    out = _in_pieces(args, batch) if big and on_the_cpu(args) else _retime(*args)
     _explain(out, start)
     return out
 
@@ -204,35 +205,37 @@ def _first_bad(mask: np.ndarray) -> tuple:
 
 
 def _check_values(q, s, qd_max, qdd_max, start, end) -> None:
-    """One-line `ValueError`s for concrete input that `_valid` would flag."""
+    """One-line `ValueError`s for concrete input that `_valid` would flag (array methods, and
+    the first bad entry looked for only where there is one: some 30 µs for one path)."""
     q, s = np.asarray(q), np.asarray(s)
-    if not np.all(np.isfinite(q)):
+    if not np.isfinite(q).all():
         raise ValueError(f"q must be finite; q{list(_first_bad(~np.isfinite(q)))} is not.")
-    if not np.all(np.isfinite(s)):
+    if not np.isfinite(s).all():
         raise ValueError(f"s must be finite; s{list(_first_bad(~np.isfinite(s)))} is not.")
     steps = np.diff(s, axis=-1)
-    if not np.all(steps > 0):
+    if not (steps > 0).all():
         at = _first_bad(~(steps > 0))
         raise ValueError(
             f"s must be strictly increasing; s{list(at)} = {float(s[at]):g} is followed by"
             f" {float(s[(*at[:-1], at[-1] + 1)]):g}."
         )
+    qd_max, qdd_max = np.asarray(qd_max), np.asarray(qdd_max)
     for x, name in ((qd_max, "qd_max"), (qdd_max, "qdd_max")):
-        x = np.asarray(x)
-        if np.any(np.isnan(x) | (x < 0)):
-            at = _first_bad(np.isnan(x) | (x < 0))
+        if not (x >= 0).all():  # (False for NaN too)
+            at = _first_bad(~(x >= 0))
             raise ValueError(
                 f"{name} must be ≥ 0 (inf: no limit); {name}{list(at)} is {float(x[at])}."
             )
-    if np.any(np.all(np.isinf(np.asarray(qd_max)) & np.isinf(np.asarray(qdd_max)), axis=-1)):
+    if (np.isinf(qd_max) & np.isinf(qdd_max)).all(axis=-1).any():
         raise ValueError(
             "no joint has a finite qd_max or qdd_max: nothing limits the timing (give the limits,"
             " or a robot that has them)."
         )
     for x, name in ((start, "start_speed"), (end, "end_speed")):
         x = np.asarray(x)
-        if not np.all(np.isfinite(x) & (x >= 0)):
-            at = _first_bad(~(np.isfinite(x) & (x >= 0)))
+        fine = np.isfinite(x) & (x >= 0)
+        if not fine.all():
+            at = _first_bad(~fine)
             raise ValueError(f"{name} must be finite and ≥ 0, got {float(x[at] if at else x)}.")
 
 
@@ -276,14 +279,12 @@ the pieces, on 2 cores: see `benchmarks/results.md` (retiming)."""
 _CORE_NDIMS = (2, 1, 1, 1, 0, 0)  # (q, s, qd_max, qdd_max, start, end)
 
 
-def _in_pieces(args: tuple) -> Retimed:
-    """`_retime(*args)` of concrete arguments, a batch of more than `PIECE` paths in pieces on
-    the cores (`PIECE`), joined into NumPy-made arrays that JAX takes without a copy."""
+def _in_pieces(args: tuple, batch: tuple) -> Retimed:
+    """`_retime(*args)` of concrete arguments, a batch of more than `PIECE` paths (`batch`, the
+    broadcast batch shape), in pieces on the cores (`PIECE`), joined into NumPy-made arrays
+    that JAX takes without a copy."""
     shapes = [a.shape[: a.ndim - k] for a, k in zip(args, _CORE_NDIMS, strict=True)]
-    batch = jnp.broadcast_shapes(*shapes)
     size = math.prod(batch)
-    if size <= PIECE:
-        return _retime(*args)
     flat = [
         np.broadcast_to(a, (*batch, *a.shape[a.ndim - k :])).reshape((size, *a.shape[a.ndim - k :]))
         if shape
