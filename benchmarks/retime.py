@@ -9,8 +9,9 @@ Paths: random C² splines through 8 waypoints inside the iiwa 14's limits (90% o
 (`TOPPRA` with its joint velocity and acceleration constraints on the same grid, its default
 interpolation discretisation, `ParametrizeConstAccel`) retimes the first `--toppra-paths` one at
 a time (its per-path time is the median); cobot-ik retimes all `--paths` in one call (median of
-3 calls after the first) and one path at a time (median of 20). Printed as a markdown table
-with the durations' agreement and the limits' largest ratio at the samples.
+`ROUNDS` calls after the first, each after a fifth of toppra's paths, so that the load of a
+shared machine falls on both alike) and one path at a time (median of 20). Printed as a
+markdown table with the durations' agreement and the limits' largest ratio at the samples.
 """
 
 from __future__ import annotations
@@ -44,13 +45,20 @@ def spline_paths(count: int, seed: int = 7) -> tuple[np.ndarray, np.ndarray]:
     return helpers.spline_paths(ROBOT, count, SAMPLES, seed)
 
 
-def toppra_run(q: np.ndarray, s: np.ndarray) -> dict | None:
+def toppra_available() -> bool:
     try:
-        import toppra
-        import toppra.algorithm
-        import toppra.constraint
+        import toppra  # noqa: F401
     except ImportError:
-        return None
+        return False
+    return True
+
+
+def toppra_run(q: np.ndarray, s: np.ndarray) -> tuple[list, list]:
+    """toppra on each path of `q`: its durations and the seconds each took."""
+    import toppra
+    import toppra.algorithm
+    import toppra.constraint
+
     toppra.setup_logging("WARNING")
     vmax = np.asarray(ROBOT.qd_max)
     durations, times = [], []
@@ -67,40 +75,19 @@ def toppra_run(q: np.ndarray, s: np.ndarray) -> dict | None:
         )
         durations.append(instance.compute_trajectory(0, 0).duration)
         times.append(time.perf_counter() - start)
-    return {"durations": durations, "per_path_s": statistics.median(times)}
+    return durations, times
 
 
-def ours_run(q: np.ndarray, s: np.ndarray) -> dict:
-    def call(paths):
-        out = ck.retime(ROBOT, paths, s=s, qdd_max=QDD_MAX)
-        np.asarray(out.duration)
-        return out
+def ours(paths, s):
+    out = ck.retime(ROBOT, paths, s=s, qdd_max=QDD_MAX)
+    np.asarray(out.duration)
+    return out
 
+
+def timed(fn, *args) -> tuple[float, object]:
     start = time.perf_counter()
-    result = call(q)
-    first = time.perf_counter() - start
-    steady = []
-    for _ in range(3):
-        start = time.perf_counter()
-        result = call(q)
-        steady.append(time.perf_counter() - start)
-    call(q[0])
-    single = []
-    for k in range(20):
-        start = time.perf_counter()
-        call(q[k % len(q)])
-        single.append(time.perf_counter() - start)
-    qd, qdd = np.asarray(result.qd), np.asarray(result.qdd)
-    return {
-        "paths": len(q),
-        "first_s": first,
-        "batch_s": statistics.median(steady),
-        "one_path_s": statistics.median(single),
-        "durations": np.asarray(result.duration).tolist(),
-        "ok": bool(np.all(np.asarray(result.ok))),
-        "qd_ratio": float(np.max(np.abs(qd) / np.asarray(ROBOT.qd_max))),
-        "qdd_ratio": float(np.max(np.abs(qdd) / QDD_MAX)),
-    }
+    out = fn(*args)
+    return time.perf_counter() - start, out
 
 
 def markdown(report: dict) -> str:
@@ -110,8 +97,10 @@ def markdown(report: dict) -> str:
     lines = [
         "## Retiming: cobot-ik and toppra on the same paths",
         "",
-        f"{m['cpu']}, {m['cores']} cores; {report['date']}. Spline paths through 8 waypoints,"
-        f" {SAMPLES} samples each; the iiwa 14's qd_max, qdd_max = 4 rad/s².",
+        f"{m['cpu']}, {m['cores']} cores; commit {m.get('commit', '?')}, {report['date']}. Spline"
+        f" paths through 8 waypoints, {SAMPLES} samples each; the iiwa 14's qd_max, qdd_max ="
+        f" 4 rad/s². The batch call (median of {report.get('rounds', 3)}) and toppra (median of"
+        " its paths) in turns, in one run; one path a call: median of 20.",
         "",
         "| | time per path | paths per second | largest qd / qd_max, qdd / qdd_max |",
         "|---|---:|---:|---|",
@@ -138,15 +127,52 @@ def markdown(report: dict) -> str:
     return "\n".join(lines)
 
 
+ROUNDS = 5
+"""The batch call and toppra take turns: `ROUNDS` rounds of toppra on a fifth of its paths and
+one batch call each, so that the shared machine's load falls on both alike."""
+
+
 def measure(paths: int = 1000, toppra_paths: int = 40) -> dict:
-    """The report of one run: toppra on the first `toppra_paths` (where installed), cobot-ik on
-    all `paths` (`make bench` and `make peers` call it)."""
+    """The report of one run: toppra on the first `toppra_paths` (where installed) and cobot-ik
+    on all `paths` in one call, in turns (`ROUNDS`), then cobot-ik one path a call (median of
+    20); `make bench` and `make peers` call it."""
     q, s = spline_paths(max(paths, toppra_paths))
+    batch = q[:paths]
+    first, result = timed(ours, batch, s)
+    peer = {"durations": [], "times": []} if toppra_available() else None
+    steady = []
+    for k in range(ROUNDS):
+        if peer is not None:
+            part = q[:toppra_paths][k::ROUNDS]
+            durations, times = toppra_run(part, s)
+            peer["durations"] += list(zip(range(k, toppra_paths, ROUNDS), durations, strict=True))
+            peer["times"] += times
+        seconds, result = timed(ours, batch, s)
+        steady.append(seconds)
+    ours(q[0], s)
+    single = [timed(ours, q[k % len(q)], s)[0] for k in range(20)]
+    qd, qdd = np.asarray(result.qd), np.asarray(result.qdd)
+    if peer is not None:
+        peer = {
+            "durations": [d for _, d in sorted(peer["durations"])],
+            "per_path_s": statistics.median(peer["times"]),
+        }
     return {
         "machine": machine_info(),
         "date": time.strftime("%Y-%m-%d"),
-        "toppra": toppra_run(q[:toppra_paths], s),
-        "cobot_ik": ours_run(q[:paths], s),
+        "rounds": ROUNDS,
+        "toppra": peer,
+        "cobot_ik": {
+            "paths": len(batch),
+            "first_s": first,
+            "batch_s": statistics.median(steady),
+            "batch_all_s": steady,
+            "one_path_s": statistics.median(single),
+            "durations": np.asarray(result.duration).tolist(),
+            "ok": bool(np.all(np.asarray(result.ok))),
+            "qd_ratio": float(np.max(np.abs(qd) / np.asarray(ROBOT.qd_max))),
+            "qdd_ratio": float(np.max(np.abs(qdd) / QDD_MAX)),
+        },
     }
 
 

@@ -18,7 +18,8 @@ and writes, in `--out`: `results.json` (the machine, versions, date and commit, 
 `benchmarks/peers.py` has written one) and `throughput.png` (throughput against batch size,
 with the references). `--quick` is a smoke run with small sizes (minutes), not for quoting;
 `--only-memory` reruns the memory cases into an existing `results.json`, `--only-latency` the
-latency cases.
+latency cases, `--only-swivel` the swivel cases and `--only-retime` the retiming cases (each
+table keeps the machine and commit of its own run).
 """
 
 from __future__ import annotations
@@ -292,6 +293,9 @@ def main() -> None:
         action="store_true",
         help="rerun the swivel cases (with their ik reference) into results.json",
     )
+    parser.add_argument(
+        "--only-retime", action="store_true", help="rerun the retiming cases into results.json"
+    )
     args = parser.parse_args()
     q = args.quick
     if args.only_memory:
@@ -312,6 +316,13 @@ def main() -> None:
             results = json.load(f)
         results["swivel_machine"] = machine_info()
         results["swivel"] = _swivel(q)
+        write(results, args.out)
+        return
+    if args.only_retime:
+        with open(os.path.join(args.out, "results.json")) as f:
+            results = json.load(f)
+        results["retiming"] = retime.measure(100 if q else 1000, 5 if q else 40)
+        print(retime.markdown(results["retiming"]), flush=True)
         write(results, args.out)
         return
     results = {"machine": machine_info(), "quick": q}
