@@ -260,6 +260,9 @@ def test_under_a_trace_it_is_the_plain_jit(cache, q):
 def test_a_gradient_runs_kept_programs(cache, monkeypatch):
     """`jax.grad` of `solve` outside `jit`: the search and the backward pass of its implicit
     derivative (`_linear_map`) are kept programs, which a new process loads, bit for bit."""
+    # (as in a new process: an earlier test may have compiled these programs, from JAX's own
+    # cache, into JAX's memory, which a compilation here would hand back without its kernels)
+    jax.clear_caches()
     T = jnp.asarray(ck.fk(ck.IIWA14, Q))
     grad = jax.grad(lambda T: jnp.sum(jnp.sin(ck.solve(ck.IIWA14, T, None).q)))
     found = []
