@@ -4,97 +4,26 @@
 `retime(robot, q)` takes samples of geometric joint paths (`track`'s output, or any `(..., n,
 7)` array), and gives each the fastest timing that keeps every joint within `qd_max` (rad/s)
 and `qdd_max` (rad/s²): the path itself is unchanged (the tool passes through the same poses),
-only the speed along it. The mathematics are in `cobot_ik.paths._reachability`; this module
-holds the public call, its checks and the result's sampling.
+only the speed along it. The mathematics are in `cobot_ik.paths._reachability`, the program in
+`_retime_program`, the result (`Retimed`, `RetimeStatus`) in `_retimed`; this module holds the
+public call and its checks.
 """
 
 from __future__ import annotations
 
-import enum
 import math
-from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 
 from ..arm import _checks
 from ..arm.robot import Robot
-from ..core import _spline as spline
-from ..core import _vec as v
-from ..core._batch import host_array, map_in_chunks, map_parts, on_the_cpu, signature
-from ..core._programs import program
-from . import _reachability as reach
+from ..core._batch import on_the_cpu
+from ._retime_program import PIECE, in_pieces, retime_paths
+from ._retimed import Retimed, RetimeStatus
 from ._track_types import TrackResult
 
 __all__ = ["RetimeStatus", "Retimed", "retime"]
-
-
-class RetimeStatus(enum.IntFlag):
-    """Bit flags of `Retimed.status` (an int32 array, one per path).
-
-    Failures (`ok` is False; the path is then reported at rest at its start: `sd`, `qd`, `qdd`
-    zero, `t[1:]` and `duration` inf):
-
-    - INVALID_INPUT: samples or `s` not finite, `s` not strictly increasing, a limit negative
-      or NaN, a start or end speed negative or not finite, or no finite limit on any joint
-      (only detected under `jit`; outside it such input raises `ValueError`).
-    - START_SPEED: the start speed is above what the limits allow at the first sample.
-    - END_SPEED: the end speed is above what the limits allow at the last sample.
-    - INFEASIBLE: no timing within the limits reaches the end: the path must stand still
-      over an interval (a zero limit on a joint that moves), or the end speed cannot be
-      reached from the start.
-    """
-
-    OK = 0
-    INVALID_INPUT = 1 << 0
-    START_SPEED = 1 << 1
-    END_SPEED = 1 << 2
-    INFEASIBLE = 1 << 3
-
-
-class Retimed(NamedTuple):
-    """Result of `retime`: the samples of each path with their times; the batch axes first.
-
-    Attributes:
-        t: `(..., n)` time of each sample, s; `t[..., 0] = 0`.
-        duration: `(...)` time of the whole path, s (`t[..., -1]`).
-        s: `(..., n)` the samples' path parameter (as given, or uniform on [0, 1]).
-        sd: `(..., n)` path speed ds/dt at the samples, path units per second.
-        sdd: `(..., n)` path acceleration d²s/dt², constant between two samples: entry `i` is
-            that of `[s_i, s_(i+1)]`, the last entry that of the last interval.
-        q: `(..., n, 7)` the samples, rad.
-        qd: `(..., n, 7)` joint velocities at the samples, rad/s.
-        qdd: `(..., n, 7)` joint accelerations at the samples, rad/s², with `sdd` (the joint
-            accelerations jump at the samples; both sides are within the limits).
-        dq_ds: `(..., n, 7)` the path's derivative dq/ds at the samples (of its spline).
-        ok: `(...)` bool, False where `status` holds a failure.
-        status: `(...)` int32, `RetimeStatus` flags.
-    """
-
-    t: jax.Array
-    duration: jax.Array
-    s: jax.Array
-    sd: jax.Array
-    sdd: jax.Array
-    q: jax.Array
-    qd: jax.Array
-    qdd: jax.Array
-    dq_ds: jax.Array
-    ok: jax.Array
-    status: jax.Array
-
-    def at(self, times) -> tuple[jax.Array, jax.Array, jax.Array]:
-        """Joint angles, velocities and accelerations at `times` `(..., m)` (or `(m,)` for every
-        path), s, each clamped into `[0, duration]`: `(q, qd, qdd)`, each `(..., m, 7)` (rad,
-        rad/s, rad/s²). Between two samples the path is the spline through them and `sdd` is
-        constant, so `s(t)` is a parabola there."""
-        times = _checks.float_array(times, "times", self.t.dtype)
-        if np.ndim(times) < 1:
-            raise ValueError(f"times must have shape (..., m), got shape {np.shape(times)}.")
-        if _checks.is_concrete(times):
-            _checks.finite(times, "times")
-        return _at(self, times)
 
 
 def retime(
@@ -185,10 +114,10 @@ def retime(
             f" and end_speed {end.shape} do not broadcast."
         ) from None
     if not _checks.is_concrete(*args):
-        return _retime(*args)
+        return retime_paths(*args)
     _check_values(*args)
     big = math.prod(batch) > PIECE  # (then, on the CPU, in pieces on the cores)
-    out = _in_pieces(args, batch) if big and on_the_cpu(args) else _retime(*args)
+    out = in_pieces(args, batch) if big and on_the_cpu(args) else retime_paths(*args)
     _explain(out, start)
     return out
 
@@ -252,166 +181,3 @@ def _explain(out: Retimed, start) -> None:
             f"the start speed{where}, {float(given):g}, is above what the limits allow at the"
             " first sample (give a lower start_speed, or higher limits)."
         )
-
-
-def _valid(q, s, qd_max, qdd_max, start, end) -> jax.Array:
-    """`(...)` whether a path's input is usable (what `_check_values` refuses otherwise)."""
-    ok = jnp.all(jnp.isfinite(q), axis=(-2, -1))
-    ok &= jnp.all(jnp.isfinite(s), axis=-1) & jnp.all(jnp.diff(s, axis=-1) > 0, axis=-1)
-    for x in (qd_max, qdd_max):
-        ok &= jnp.all(x >= 0, axis=-1)  # (False for NaN)
-    ok &= jnp.any(jnp.isfinite(qd_max) | jnp.isfinite(qdd_max), axis=-1)
-    for x in (start, end):
-        ok &= jnp.isfinite(x) & (x >= 0)
-    return ok
-
-
-PIECE = 64
-"""Paths retimed by one program at a time in a larger batch: outside `jit` on the CPU, pieces
-of `PIECE` paths (the last one shifted back to end at the last path) run on the cores from a
-thread each (`_batch.map_parts`), all through the one program of `PIECE` paths; under `jit`,
-a loop over chunks of `PIECE` paths inside the program (`_batch.map_in_chunks`), for a batch of
-more than `2 * PIECE`. A piece's arrays stay small enough to be reused from one piece to the
-next, where those of the whole batch (some 450 MB for 1,000 paths of 1,001 samples) were
-allocated and first touched at every call. 1,000 paths of 1,001 samples, the old call against
-the pieces, on 2 cores: see `benchmarks/results.md` (retiming)."""
-
-_CORE_NDIMS = (2, 1, 1, 1, 0, 0)  # (q, s, qd_max, qdd_max, start, end)
-
-
-def _in_pieces(args: tuple, batch: tuple) -> Retimed:
-    """`_retime(*args)` of concrete arguments, a batch of more than `PIECE` paths (`batch`, the
-    broadcast batch shape), in pieces on the cores (`PIECE`), joined into NumPy-made arrays
-    that JAX takes without a copy."""
-    shapes = [a.shape[: a.ndim - k] for a, k in zip(args, _CORE_NDIMS, strict=True)]
-    size = math.prod(batch)
-    flat = [
-        np.broadcast_to(a, (*batch, *a.shape[a.ndim - k :])).reshape((size, *a.shape[a.ndim - k :]))
-        if shape
-        else a
-        for a, k, shape in zip(args, _CORE_NDIMS, shapes, strict=True)
-    ]
-    starts = [*range(0, size - PIECE, PIECE), size - PIECE]
-    pieces = [
-        tuple(a[i : i + PIECE] if shape else a for a, shape in zip(flat, shapes, strict=True))
-        for i in starts
-    ]
-    done = map_parts(_retime, pieces, ("retime", signature(pieces[0])))
-    joined = []
-    for field in zip(*done, strict=True):
-        first = np.asarray(field[0])
-        out = host_array((size, *first.shape[1:]), first.dtype)
-        for i, x in zip(starts, field, strict=True):
-            out[i : i + PIECE] = np.asarray(x)  # (an overlap rewritten with the same values)
-        joined.append(jax.device_put(out.reshape((*batch, *first.shape[1:]))))
-    return Retimed(*joined)
-
-
-@program
-def _retime(q, s, qd_max, qdd_max, start, end) -> Retimed:
-    args = (q, s, qd_max, qdd_max, start, end)
-    shapes = [a.shape[: a.ndim - k] for a, k in zip(args, _CORE_NDIMS, strict=True)]
-    if math.prod(jnp.broadcast_shapes(*shapes)) <= 2 * PIECE:
-        return _retime_paths(*args)
-    return map_in_chunks(_retime_paths, args, _CORE_NDIMS, PIECE)
-
-
-def _retime_paths(q, s, qd_max, qdd_max, start, end) -> Retimed:
-    n = q.shape[-2]
-    batch = jnp.broadcast_shapes(
-        q.shape[:-2], s.shape[:-1], qd_max.shape[:-1], qdd_max.shape[:-1], start.shape, end.shape
-    )
-    size = math.prod(batch)
-    valid = _valid(q, s, qd_max, qdd_max, start, end).reshape(size)
-    # The grid axis first, the batch last (`_reachability`'s layout). Invalid paths are
-    # computed on harmless stand-ins (at rest on a uniform grid) and flagged.
-    q = jnp.where(valid, _grid_first(q, batch, (n, 7)), 0.0)
-    shared = s.ndim == 1  # (one grid for every path: the spline's pivots computed once)
-    if shared:  # (bad for every path or for none: the other paths' input does not count)
-        usable = jnp.all(jnp.isfinite(s)) & jnp.all(jnp.diff(s) > 0)
-        s = jnp.where(usable, s, jnp.linspace(0.0, 1.0, n, dtype=q.dtype))[:, None]
-    else:
-        uniform = jnp.linspace(0.0, 1.0, n, dtype=q.dtype)[:, None]
-        s = jnp.where(valid, _grid_first(s, batch, (n,)), uniform)
-    qd_max = jnp.where(valid, _grid_first(qd_max, batch, (7,)), 1.0)
-    qdd_max = jnp.where(valid, _grid_first(qdd_max, batch, (7,)), 1.0)
-    start = jnp.where(valid, jnp.broadcast_to(start, batch).reshape(size), 0.0)
-    end = jnp.where(valid, jnp.broadcast_to(end, batch).reshape(size), 0.0)
-
-    slopes = spline.not_a_knot_slopes(s[:, None], q)  # (n, 7, B)
-    curvature = spline.knot_second_derivatives(s[:, None], q, slopes)
-    delta = jnp.diff(s, axis=0)
-    small = size <= reach.SMALL_BATCH
-    bands = reach.stage_bands(slopes, curvature, delta, qdd_max) if small else None
-    top = reach.limit_x(slopes, curvature, delta, qd_max, qdd_max, bands)
-    lo, hi, feasible = reach.controllable(slopes, curvature, delta, qdd_max, top, end * end, bands)
-    start_x = start * start
-    start_ok = start_x <= hi[0] + reach.slack(hi[0])
-    x, u = reach.greedy(slopes, curvature, delta, qdd_max, lo, hi, start_x, bands)
-
-    sd = v.safe_sqrt(x)  # (n, B); (a zero derivative at rest, not an infinite one)
-    speeds = sd[:-1] + sd[1:]
-    stall = jnp.any(speeds <= 0, axis=0)
-    dt = 2 * delta / jnp.where(speeds > 0, speeds, 1.0)
-    end_ok = feasible[-1]
-    ok = valid & feasible[0] & start_ok & ~stall
-    status = jnp.where(valid, 0, RetimeStatus.INVALID_INPUT)
-    status |= jnp.where(valid & ~start_ok, RetimeStatus.START_SPEED, 0)
-    status |= jnp.where(valid & ~end_ok, RetimeStatus.END_SPEED, 0)
-    status |= jnp.where(valid & end_ok & (~feasible[0] | stall), RetimeStatus.INFEASIBLE, 0)
-
-    t = jnp.concatenate([jnp.zeros_like(dt[:1]), jnp.cumsum(dt, axis=0)])
-    sdd = jnp.concatenate([u, u[-1:]])
-    qd = slopes * sd[:, None]
-    qdd = curvature * x[:, None] + slopes * sdd[:, None]
-    first = (jnp.arange(n) == 0)[:, None]
-    t = jnp.where(ok, t, jnp.where(first, 0.0, jnp.inf))
-    back = lambda x, core: _batch_first(x, batch, core)  # noqa: E731
-    return Retimed(
-        t=back(t, (n,)),
-        duration=jnp.where(ok, t[-1], jnp.inf).reshape(batch),
-        s=back(jnp.broadcast_to(s, (n, size)), (n,)),
-        sd=back(jnp.where(ok, sd, 0.0), (n,)),
-        sdd=back(jnp.where(ok, sdd, 0.0), (n,)),
-        q=back(q, (n, 7)),
-        qd=back(jnp.where(ok, qd, 0.0), (n, 7)),
-        qdd=back(jnp.where(ok, qdd, 0.0), (n, 7)),
-        dq_ds=back(slopes, (n, 7)),
-        ok=ok.reshape(batch),
-        status=status.astype(jnp.int32).reshape(batch),
-    )
-
-
-def _grid_first(x, batch: tuple, core: tuple):
-    """`x` (batch axes broadcastable to `batch`, then `core`) as `(*core, B)`: the batch
-    flattened and last."""
-    x = jnp.broadcast_to(x, (*batch, *core)).reshape((-1, *core))
-    return jnp.moveaxis(x, 0, -1)
-
-
-def _batch_first(x, batch: tuple, core: tuple):
-    """The inverse of `_grid_first`: `(*core, B)` as `(*batch, *core)`."""
-    return jnp.moveaxis(x, -1, 0).reshape((*batch, *core))
-
-
-@program
-def _at(r: Retimed, times) -> tuple[jax.Array, jax.Array, jax.Array]:
-    n = r.t.shape[-1]
-    batch = jnp.broadcast_shapes(r.t.shape[:-1], times.shape[:-1])
-    t_all = jnp.broadcast_to(r.t, (*batch, n))
-    times = jnp.clip(times, 0.0, r.duration[..., None])
-    times = jnp.broadcast_to(times, (*batch, times.shape[-1]))
-    find = jnp.vectorize(
-        lambda t, x: jnp.searchsorted(t, x, side="right"), signature="(n),(m)->(m)"
-    )
-    i = jnp.clip(find(t_all, times) - 1, 0, n - 2)
-    pick = lambda x: jnp.take_along_axis(jnp.broadcast_to(x, (*batch, n)), i, axis=-1)  # noqa: E731
-    tau = jnp.maximum(times - pick(r.t), 0.0)
-    sd0, u = pick(r.sd), pick(r.sdd)
-    s_lo = pick(r.s)
-    s_hi = jnp.take_along_axis(jnp.broadcast_to(r.s, (*batch, n)), i + 1, axis=-1)
-    s = jnp.clip(s_lo + sd0 * tau + u * tau * tau / 2, s_lo, s_hi)
-    sd = jnp.maximum(sd0 + u * tau, 0.0)
-    full = lambda x: jnp.broadcast_to(x, (*batch, *x.shape[-2:]))  # noqa: E731
-    q, dq, ddq = spline.hermite(jnp.broadcast_to(r.s, (*batch, n)), full(r.q), full(r.dq_ds), i, s)
-    return q, dq * sd[..., None], ddq * (sd * sd)[..., None] + dq * u[..., None]
