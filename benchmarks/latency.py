@@ -22,10 +22,11 @@ output read back with `np.asarray`:
 - first call, second process: another fresh process on the same, now filled, folder;
 - steady: in each process after its first call, the median of N one-pose calls (different
   poses; 200, 20 for `track` and the gradient; `--quick` 20 and 5), each read back.
-The pair of processes runs `--pairs` times (2; 1 in `--quick`), each pair on a new folder, one
-call after the other, so that the machine's load falls on all calls alike; the table gives the
-first calls of every pair and the median of the processes' steady medians. Each row has its
-goal beside it (new machine s / second process s / steady).
+A child's warnings (a cache entry unreadable, a folder unwritable) go into its row and onto the
+progress line. The pair of processes runs `--pairs` times (2; 1 in `--quick`), each pair on a
+new folder, one call after the other, so that the machine's load falls on all calls alike; the
+table gives the first calls of every pair and the median of the processes' steady medians. Each
+row has its goal beside it (new machine s / second process s / steady).
 
 Kernels: for each public program, one pose, float64, the compiled XLA program of
 `jax.jit(lambda ...: public_call(...)).lower(...).compile(options).as_text()`, with the XLA
@@ -205,7 +206,9 @@ def run_child(name: str, poses: str, cache: str, repeats: int) -> dict:
         tail = (done.stderr or done.stdout).strip().splitlines()[-1:] or ["no output"]
         print(done.stderr[-3000:], file=sys.stderr, flush=True)
         return {"call": name, "error": f"exit {done.returncode}: {tail[0]}", "process_s": wall}
-    return json.loads(done.stdout.strip().splitlines()[-1]) | {"process_s": wall}
+    warnings = [line for line in done.stderr.splitlines() if "Warning" in line]
+    report = json.loads(done.stdout.strip().splitlines()[-1]) | {"process_s": wall}
+    return report | {"warnings": warnings} if warnings else report
 
 
 def _files(folder: str) -> int:
@@ -261,6 +264,7 @@ def measure_calls(quick: bool, pairs: int, names=None) -> list[dict]:
                     "steady_us": c.goal_steady * 1e6,
                 },
                 "error": "; ".join(errors) or None,
+                "warnings": [w for ch in children for w in ch.get("warnings", [])],
             }
         )
     return rows
@@ -269,7 +273,8 @@ def measure_calls(quick: bool, pairs: int, names=None) -> list[dict]:
 def _brief(report: dict) -> str:
     if "error" in report:
         return f"FAILED ({report['error']})"
-    return f"import {report['import_s']:.1f} s, first {report['first_s']:.2f} s"
+    brief = f"import {report['import_s']:.1f} s, first {report['first_s']:.2f} s"
+    return brief + "".join(f"\n    {w}" for w in report.get("warnings", []))
 
 
 # --- kernels ------------------------------------------------------------------------------------
