@@ -54,7 +54,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._programs import program
+from ._programs import program, tracing
 
 CHUNK = 32_768
 
@@ -225,8 +225,11 @@ def on_the_cpu(leaves: Sequence) -> bool:
             len(x.devices()) != 1 or next(iter(x.devices())).platform != "cpu"
         ):
             return False
-    # (an array made here is a tracer while `jit` traces: the parts would leak)
-    return jax.default_backend() == "cpu" and not isinstance(jnp.zeros(()), jax.core.Tracer)
+    if jax.default_backend() != "cpu":
+        return False
+    # (an array made here is a tracer while `jit` traces: the parts would leak; looked for only
+    # where a transformation is in progress, for the array is a dispatch of some 70 µs)
+    return not tracing() or not isinstance(jnp.zeros(()), jax.core.Tracer)
 
 
 def parts(rows: int, leaves: Sequence) -> int:
