@@ -205,6 +205,12 @@ def _pair_bound_jvp(primals, tangents):
     return worst, jnp.where(worst > 1 / x_max(worst.dtype), tangent, 0.0)
 
 
+def row(x: jax.Array, i: jax.Array) -> jax.Array:
+    """`x[i]` for a traced `i` in `[0, len(x))` (no wrap of negative indices: a loop's step
+    is then one kernel fewer, the index computed inside the kernels that read the row)."""
+    return jax.lax.dynamic_index_in_dim(x, i, keepdims=False, allow_negative_indices=False)
+
+
 def slack(x):
     """The slack by which an interval of `x` may be empty from rounding alone."""
     return 1e3 * jnp.finfo(x.dtype).eps * x
@@ -242,20 +248,19 @@ def controllable(dq, ddq, delta, qdd_max, top, end_x, bands=None):
     ok_end = end <= top[-1] + slack(top[-1])
     end = jnp.minimum(end, top[-1])
 
-    at = lambda x, i: jax.lax.dynamic_index_in_dim(x, i, keepdims=False)  # noqa: E731
     d_all = jnp.broadcast_to(delta, (delta.shape[0], *end.shape))
 
     def step(k, sets):  # (sets (N + 1, 3, B): lo, hi and ok as 0 or 1, one array for one write)
         i = dq.shape[0] - 2 - k
-        lo1, hi1, ok1 = at(sets, i + 1)
-        dq0, ddq0, d = at(dq, i), at(ddq, i), at(d_all, i)
-        alpha, beta = _step_bands(bands, i, dq0, ddq0, at(dq, i + 1), at(ddq, i + 1), d, qdd_max)
+        lo1, hi1, ok1 = row(sets, i + 1)
+        dq0, ddq0, d = row(dq, i), row(ddq, i), row(d_all, i)
+        alpha, beta = _step_bands(bands, i, dq0, ddq0, row(dq, i + 1), row(ddq, i + 1), d, qdd_max)
         lo0, hi0 = _reach(alpha, beta, lo1, hi1, d)
-        hi0 = jnp.minimum(hi0, at(top, i))
+        hi0 = jnp.minimum(hi0, row(top, i))
         ok0 = (ok1 > 0) & (lo0 <= hi0 + slack(jnp.maximum(lo0, hi0)))
         lo0 = jnp.minimum(lo0, hi0)
-        row = jnp.stack([lo0, hi0, ok0.astype(top.dtype)])
-        return jax.lax.dynamic_update_index_in_dim(sets, row, i, 0)
+        here = jnp.stack([lo0, hi0, ok0.astype(top.dtype)])
+        return jax.lax.dynamic_update_index_in_dim(sets, here, i, 0, allow_negative_indices=False)
 
     sets = jnp.zeros((top.shape[0], 3, *top.shape[1:]), top.dtype)
     sets = sets.at[-1].set(jnp.stack([end, end, ok_end.astype(top.dtype)]))
@@ -268,7 +273,7 @@ def _step_bands(bands, i, dq0, ddq0, dq1, ddq1, d, qdd_max):
     """The bands of stage `i` (`(14, B)`): read from `bands` where given, else computed."""
     if bands is None:
         return _bands(dq0, ddq0, dq1, ddq1, d, qdd_max)
-    return tuple(jax.lax.dynamic_index_in_dim(x, i, keepdims=False) for x in bands)
+    return tuple(row(x, i) for x in bands)
 
 
 def _largest_u(alpha, beta, x):
@@ -284,20 +289,19 @@ def greedy(dq, ddq, delta, qdd_max, lo, hi, start_x, bands=None):
     `K_(i+1)` against rounding). Returns `x (N + 1, B)` and `u (N, B)`."""
     x0 = jnp.clip(jnp.broadcast_to(start_x, lo[0].shape).astype(lo.dtype), lo[0], hi[0])
 
-    at = lambda x, i: jax.lax.dynamic_index_in_dim(x, i, keepdims=False)  # noqa: E731
     d_all = jnp.broadcast_to(delta, (delta.shape[0], *x0.shape))
 
     def step(i, path):  # (path (N + 1, 2, B): x and u, one array, one write a step)
-        x = at(path, i)[0]
-        d, lo1, hi1 = at(d_all, i), at(lo, i + 1), at(hi, i + 1)
-        dq0, ddq0, dq1, ddq1 = at(dq, i), at(ddq, i), at(dq, i + 1), at(ddq, i + 1)
+        x = row(path, i)[0]
+        d, lo1, hi1 = row(d_all, i), row(lo, i + 1), row(hi, i + 1)
+        dq0, ddq0, dq1, ddq1 = row(dq, i), row(ddq, i), row(dq, i + 1), row(ddq, i + 1)
         alpha, beta = _step_bands(bands, i, dq0, ddq0, dq1, ddq1, d, qdd_max)
         u = jnp.minimum(_largest_u(alpha, beta, x), (hi1 - x) / (2 * d))
         x1 = jnp.clip(x + 2 * d * u, lo1, hi1)
         # rows i and i + 1 in one write; row i + 1's u is a stand-in, which the next step
         # overwrites (the last row's is not read)
         rows = jnp.stack([jnp.stack([x, (x1 - x) / (2 * d)]), jnp.stack([x1, x1])])
-        return jax.lax.dynamic_update_slice_in_dim(path, rows, i, 0)
+        return jax.lax.dynamic_update_slice_in_dim(path, rows, i, 0, allow_negative_indices=False)
 
     path = jnp.zeros((lo.shape[0], 2, *x0.shape), lo.dtype).at[0, 0].set(x0)
     path = jax.lax.fori_loop(0, dq.shape[0] - 1, step, path)

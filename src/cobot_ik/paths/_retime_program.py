@@ -5,6 +5,7 @@ accelerations at the samples; and a large batch in pieces on the CPU's cores."""
 from __future__ import annotations
 
 import math
+import threading
 
 import jax
 import jax.numpy as jnp
@@ -47,8 +48,9 @@ _CORE_NDIMS = (2, 1, 1, 1, 0, 0)  # (q, s, qd_max, qdd_max, start, end)
 
 def in_pieces(args: tuple, batch: tuple) -> Retimed:
     """`retime_paths(*args)` of concrete arguments, a batch of more than `PIECE` paths (`batch`, the
-    broadcast batch shape), in pieces on the cores (`PIECE`), joined into NumPy-made arrays
-    that JAX takes without a copy."""
+    broadcast batch shape), in pieces on the cores (`PIECE`), each piece's results written into
+    NumPy-made arrays that JAX takes without a copy by the thread that computed it (the copies,
+    some 260 MB for 1,000 paths of 1,001 samples, overlap the other pieces' computation)."""
     shapes = [a.shape[: a.ndim - k] for a, k in zip(args, _CORE_NDIMS, strict=True)]
     size = math.prod(batch)
     flat = [
@@ -62,15 +64,23 @@ def in_pieces(args: tuple, batch: tuple) -> Retimed:
         tuple(a[i : i + PIECE] if shape else a for a, shape in zip(flat, shapes, strict=True))
         for i in starts
     ]
-    done = map_parts(retime_paths, pieces, ("retime", signature(pieces[0])))
-    joined = []
-    for field in zip(*done, strict=True):
-        first = np.asarray(field[0])
-        out = host_array((size, *first.shape[1:]), first.dtype)
-        for i, x in zip(starts, field, strict=True):
-            out[i : i + PIECE] = np.asarray(x)  # (an overlap rewritten with the same values)
-        joined.append(jax.device_put(out.reshape((*batch, *first.shape[1:]))))
-    return Retimed(*joined)
+    joined: list[np.ndarray] = []
+    lock = threading.Lock()
+
+    def piece(start: int, *piece_args) -> None:
+        fields = [np.asarray(x) for x in retime_paths(*piece_args)]
+        with lock:
+            if not joined:
+                joined.extend(host_array((size, *x.shape[1:]), x.dtype) for x in fields)
+        for out, x in zip(joined, fields, strict=True):
+            out[start : start + PIECE] = x  # (an overlap rewritten with the same values)
+
+    map_parts(
+        piece,
+        [(i, *p) for i, p in zip(starts, pieces, strict=True)],
+        ("retime", signature(pieces[0])),
+    )
+    return Retimed(*(jax.device_put(x.reshape((*batch, *x.shape[1:]))) for x in joined))
 
 
 @program
