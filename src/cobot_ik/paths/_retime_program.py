@@ -68,7 +68,7 @@ def in_pieces(args: tuple, batch: tuple) -> Retimed:
     lock = threading.Lock()
 
     def piece(start: int, *piece_args) -> None:
-        fields = [np.asarray(x) for x in retime_paths(*piece_args)]
+        fields = [np.asarray(x) for x in retime_paths(*piece_args, True)]
         with lock:
             if not joined:
                 joined.extend(host_array((size, *x.shape[1:]), x.dtype) for x in fields)
@@ -83,32 +83,39 @@ def in_pieces(args: tuple, batch: tuple) -> Retimed:
     return Retimed(*(jax.device_put(x.reshape((*batch, *x.shape[1:]))) for x in joined))
 
 
-@program
-def retime_paths(q, s, qd_max, qdd_max, start, end) -> Retimed:
+@program(static_argnums=(6,))
+def retime_paths(q, s, qd_max, qdd_max, start, end, valid: bool = False) -> Retimed:
     """`Retimed` of the checked arguments of `retime` (`q (..., n, 7)`, `s (n,)` or `(..., n)`,
     `qd_max`, `qdd_max (..., 7)`, `start`, `end (...)`), a batch of more than `2 * PIECE` paths
-    in chunks of `PIECE` paths; invalid paths flagged (`RetimeStatus.INVALID_INPUT`)."""
+    in chunks of `PIECE` paths; invalid paths flagged (`RetimeStatus.INVALID_INPUT`), unless
+    `valid` says that every value is known to be usable (checked on the host: the program then
+    leaves out the checks and the stand-ins, some 4% of its time for 64 paths)."""
     args = (q, s, qd_max, qdd_max, start, end)
     shapes = [a.shape[: a.ndim - k] for a, k in zip(args, _CORE_NDIMS, strict=True)]
     if math.prod(jnp.broadcast_shapes(*shapes)) <= 2 * PIECE:
-        return _retime_paths(*args)
-    return map_in_chunks(_retime_paths, args, _CORE_NDIMS, PIECE)
+        return _retime_paths(*args, valid)
+    return map_in_chunks(lambda *a: _retime_paths(*a, valid), args, _CORE_NDIMS, PIECE)
 
 
-def _retime_paths(q, s, qd_max, qdd_max, start, end) -> Retimed:
+def _retime_paths(q, s, qd_max, qdd_max, start, end, known_valid: bool) -> Retimed:
     n = q.shape[-2]
     batch = jnp.broadcast_shapes(
         q.shape[:-2], s.shape[:-1], qd_max.shape[:-1], qdd_max.shape[:-1], start.shape, end.shape
     )
     size = math.prod(batch)
-    valid = _valid(q, s, qd_max, qdd_max, start, end).reshape(size)
+    if known_valid:  # (then every `where` below folds away)
+        valid = jnp.ones(size, bool)
+    else:
+        valid = _valid(q, s, qd_max, qdd_max, start, end).reshape(size)
     # The grid axis first, the batch last (`_reachability`'s layout). Invalid paths are
     # computed on harmless stand-ins (at rest on a uniform grid) and flagged.
     q = jnp.where(valid, _grid_first(q, batch, (n, 7)), 0.0)
     shared = s.ndim == 1  # (one grid for every path: the spline's pivots computed once)
     if shared:  # (bad for every path or for none: the other paths' input does not count)
-        usable = jnp.all(jnp.isfinite(s)) & jnp.all(jnp.diff(s) > 0)
-        s = jnp.where(usable, s, jnp.linspace(0.0, 1.0, n, dtype=q.dtype))[:, None]
+        if not known_valid:
+            usable = jnp.all(jnp.isfinite(s)) & jnp.all(jnp.diff(s) > 0)
+            s = jnp.where(usable, s, jnp.linspace(0.0, 1.0, n, dtype=q.dtype))
+        s = s[:, None]
     else:
         uniform = jnp.linspace(0.0, 1.0, n, dtype=q.dtype)[:, None]
         s = jnp.where(valid, _grid_first(s, batch, (n,)), uniform)

@@ -122,7 +122,7 @@ def retime(
         return retime_paths(*args)
     _check_values(*args)
     big = math.prod(batch) > PIECE  # (then, on the CPU, in pieces on the cores)
-    out = in_pieces(args, batch) if big and on_the_cpu(args) else retime_paths(*args)
+    out = in_pieces(args, batch) if big and on_the_cpu(args) else retime_paths(*args, True)
     _explain(out, start)
     return out
 
