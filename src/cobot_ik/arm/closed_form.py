@@ -32,6 +32,7 @@ from the well-conditioned q5 ± q7.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax
@@ -140,6 +141,15 @@ def _affine(row, c, s):
     return a * s + b * c + k
 
 
+STACK_MAX = 2048
+"""`dh_angles_at` computes its six `atan2` on one stacked array where each joint has at most
+this many angles (the ring and stencils of up to 16 poses, the Newton polish of a few hundred),
+and apart above it: stacked at every size (an earlier form of the change), `solve` of 10^4
+poses took up to 1.12x the time and `optimize_swivel` of 1,000 1.06-1.13x (a chunk of 512
+poses' ring, 86 x 512 angles a joint, left the cache). The bits are the same either way
+(`test_closed_form`: `joints` and `rates` agree bit for bit)."""
+
+
 def dh_angles_at(k: Coefficients, c, s) -> tuple:
     """Branch 0's DH angles `(t1, ..., t7)` at the swivel angle of cosine `c` and sine `s`
     (arrays broadcast with the coefficients), by the formulas of `ik`."""
@@ -149,13 +159,18 @@ def dh_angles_at(k: Coefficients, c, s) -> tuple:
     (c5, s5), (c6, s6), (c7, s7) = wrist_sines(r[6:13], tiny)
     # Stored before the angles: XLA splits each `atan2` into several loops, and each of them
     # would otherwise recompute the rows and the normalisations it reads (a quarter of `solve`).
-    c1, s1, c2, s2, c3, s3, c5, s5, c6, s6, c7, s7 = v.materialize(
-        (c1, s1, c2, s2, c3, s3, c5, s5, c6, s6, c7, s7)
-    )
-    t1, t2, t3 = _math.atan2(s1, c1), _math.atan2(s2, c2), _math.atan2(s3, c3)
-    t5, t6, t7 = _math.atan2(s5, c5), _math.atan2(s6, c6), _math.atan2(s7, c7)
+    sines, cosines = v.materialize(((s1, s2, s3, s5, s6, s7), (c1, c2, c3, c5, c6, c7)))
+    if math.prod(jnp.broadcast_shapes(*(x.shape for x in sines + cosines))) <= STACK_MAX:
+        # Few angles: the six `atan2` as one, on the sines and cosines stacked. XLA ends a
+        # kernel at every quotient read more than once, and the kernels' count, not their
+        # work, is then the time (a one-pose `solve`: its Newton step 76 -> 64 kernels, 1,430 ->
+        # 1,280 launched a call).
+        stack = lambda xs: jnp.stack(jnp.broadcast_arrays(*xs))  # noqa: E731
+        angles = tuple(_math.atan2(stack(sines), stack(cosines)))
+    else:
+        angles = tuple(_math.atan2(y, x) for y, x in zip(sines, cosines, strict=True))
     # Stored: each angle is read by both of its variants in every branch (`joint_variants`).
-    t1, t2, t3, t5, t6, t7 = v.materialize((t1, t2, t3, t5, t6, t7))
+    t1, t2, t3, t5, t6, t7 = v.materialize(angles)
     return (t1, t2, t3, jnp.broadcast_to(k.t4, t1.shape), t5, t6, t7)
 
 
