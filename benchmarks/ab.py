@@ -77,14 +77,19 @@ def seconds(fn) -> float:
 
 
 def interleaved(calls: dict, repeats: int) -> dict:
-    """Median seconds of each call, the calls run in turn in every repeat (after one call
-    each to compile)."""
+    """Median seconds of each call, the calls run in turn in every repeat, in the reverse
+    order every other repeat (after one call each to compile). Caution: on one-pose rows this
+    tree comes out ahead of the reference even where both are the same code (`ik` of one pose
+    0.69-0.72, `solve(None)` 0.78-0.81, `solve` 0.88-1.03 against HEAD with no change, in
+    either order): compare such a row with a run against the unchanged code, or time the
+    programs in separate processes."""
     for fn in calls.values():
         fn()
     times = {k: [] for k in calls}
-    for _ in range(repeats):
-        for k, fn in calls.items():
-            times[k].append(seconds(fn))
+    order = list(calls)
+    for r in range(repeats):
+        for k in order if r % 2 == 0 else order[::-1]:
+            times[k].append(seconds(calls[k]))
     return {k: statistics.median(v) for k, v in times.items()}
 
 
