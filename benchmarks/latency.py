@@ -24,6 +24,10 @@ output read back with `np.asarray`:
   poses; 1,000, 20 for `track` and the gradient; `--quick` 20 and 5), each read back. (This
   shared machine has stretches of some 30-60 ms in which a one-pose `fk` takes 150-220 µs
   instead of 40-60, at any time in a process: 200 calls could fall inside one.)
+- steady, async dispatch off: a third process on the filled folder with JAX's
+  `jax_cpu_enable_async_dispatch` off (a user's choice, made before JAX's first computation:
+  the CPU runs a program in the calling thread instead of handing it to a worker thread; the
+  library does not change JAX's configuration), its steady calls as above.
 A child's warnings (a cache entry unreadable, a folder unwritable) go into its row and onto the
 progress line. The pair of processes runs `--pairs` times (2; 1 in `--quick`), each pair on a
 new folder, one call after the other, so that the machine's load falls on all calls alike; the
@@ -32,7 +36,8 @@ row has its goal beside it (new machine s / second process s / steady).
 
 Kernels: for each public program, one pose, float64, the compiled XLA program of
 `jax.jit(lambda ...: public_call(...)).lower(...).compile(options).as_text()`, with the XLA
-options the library compiles its own one-pose programs with (`_programs.SMALL_OPTIONS`), so
+options the library compiles its own one-pose programs with (`_programs.SMALL_OPTIONS`, through
+`_programs.compile_with`), so
 that the program is the one a user's call runs; counted by this rule:
 walk the computations the program runs, from ENTRY through the bodies and conditions of
 `while` loops, the branches of `conditional` and the computations of `call` (not the bodies of
@@ -41,7 +46,9 @@ instruction whose opcode is `fusion` is a fused kernel; every other instruction 
 its own (`copy`, `gather`, `dynamic-slice`, an unfused `reduce`, `custom-call`, ...) except the
 free ones (`parameter`, `constant`, `get-tuple-element`, `tuple`, `bitcast`, `after-all`) and
 the control flow itself (`while`, `conditional`, `call`), which is counted apart. A kernel in a
-loop body counts once, however many times the loop runs.
+loop body counts once, however many times the loop runs. A loop that XLA runs as one kernel (a
+`call` marked `xla_cpu_small_call`: `_programs.SMALL_OPTIONS`) is counted apart as well, its
+kernels still counted as above.
 
 Each compiled program is then called directly (its arguments on the device, the result waited
 for; median of 300 calls): the floor under the public call.
@@ -132,12 +139,16 @@ def _one_pose_call(name: str, jax, np, ck, data):
     raise ValueError(f"unknown call {name!r}")
 
 
-def child(name: str, poses: str, repeats: int) -> dict:
-    """Run in a fresh process: the import, the first call and `repeats` steady calls of `name`."""
+def child(name: str, poses: str, repeats: int, inline: bool = False) -> dict:
+    """Run in a fresh process: the import, the first call and `repeats` steady calls of `name`;
+    `inline`: with JAX's `jax_cpu_enable_async_dispatch` off (programs run in the calling
+    thread)."""
     start = time.perf_counter()
     import jax
 
     jax.config.update("jax_enable_x64", BY_NAME[name].x64)
+    if inline:
+        jax.config.update("jax_cpu_enable_async_dispatch", False)
     import numpy as np
 
     import cobot_ik as ck
@@ -190,13 +201,13 @@ def _setup():
     return jax, np, ck
 
 
-def run_child(name: str, poses: str, cache: str, repeats: int) -> dict:
-    """`child(name)` in a fresh process with `COBOT_IK_CACHE=cache`; its report, with the
-    process's wall time, or with `error` where it failed."""
+def run_child(name: str, poses: str, cache: str, repeats: int, inline: bool = False) -> dict:
+    """`child(name, inline=inline)` in a fresh process with `COBOT_IK_CACHE=cache`; its report,
+    with the process's wall time, or with `error` where it failed."""
     env = {k: v for k, v in os.environ.items() if k not in CACHE_VARIABLES}
     env["COBOT_IK_CACHE"] = cache
     command = [sys.executable, os.path.abspath(__file__), "--child", name]
-    command += ["--poses", poses, "--repeats", str(repeats)]
+    command += ["--poses", poses, "--repeats", str(repeats)] + (["--inline"] if inline else [])
     start = time.perf_counter()
     try:
         done = subprocess.run(
@@ -239,7 +250,10 @@ def measure_calls(quick: bool, pairs: int, names=None) -> list[dict]:
                 new = run_child(c.name, poses, cache, repeats)
                 files = _files(cache)
                 second = run_child(c.name, poses, cache, repeats)
-                runs[c.name].append({"new": new, "second": second, "cache_files": files})
+                inline = run_child(c.name, poses, cache, repeats, inline=True)
+                runs[c.name].append(
+                    {"new": new, "second": second, "inline": inline, "cache_files": files}
+                )
                 shutil.rmtree(cache, ignore_errors=True)
                 print(f"  {c.name}, pair {pair + 1}: {_brief(new)}; {_brief(second)}", flush=True)
     rows = []
@@ -247,6 +261,7 @@ def measure_calls(quick: bool, pairs: int, names=None) -> list[dict]:
         children = [r[k] for r in runs[c.name] for k in ("new", "second")]
         errors = [ch["error"] for ch in children if "error" in ch]
         steady = _median([ch.get("steady_s") for ch in children])
+        inline = _median([r["inline"].get("steady_s") for r in runs[c.name]])
         rows.append(
             {
                 "call": c.name,
@@ -255,6 +270,7 @@ def measure_calls(quick: bool, pairs: int, names=None) -> list[dict]:
                 "new_s": [r["new"].get("first_s") for r in runs[c.name]],
                 "second_s": [r["second"].get("first_s") for r in runs[c.name]],
                 "steady_us": None if steady is None else steady * 1e6,
+                "steady_inline_us": None if inline is None else inline * 1e6,
                 "steady_calls": children[0].get("steady_calls"),
                 "import_s": [ch.get("import_s") for ch in children],
                 "process_s": [ch.get("process_s") for ch in children],
@@ -310,7 +326,7 @@ def count_kernels(hlo: str) -> dict:
             current.append((match.group(1), match.group(2)))
     if entry is None:
         raise ValueError("no ENTRY computation in the HLO text")
-    counts = {"fusion": 0, "other": 0, "while": 0, "conditional": 0, "call": 0}
+    counts = {"fusion": 0, "other": 0, "while": 0, "conditional": 0, "call": 0, "one_kernel": 0}
     other: dict[str, int] = {}
     seen, todo = set(), [entry]
     while todo:
@@ -321,6 +337,7 @@ def count_kernels(hlo: str) -> dict:
         for opcode, rest in computations.get(name, []):
             if opcode in _CONTROL:
                 counts[opcode] += 1
+                counts["one_kernel"] += opcode == "call" and "xla_cpu_small_call" in rest
                 for single, several in _CALLEES.findall(rest):
                     todo += (
                         [single] if single else [s.strip().lstrip("%") for s in several.split(",")]
@@ -381,7 +398,7 @@ def measure_kernels(calls: int = 300) -> list[dict]:
     rows = []
     for name, (fn, args) in (floor | programs(jax, np, ck)).items():
         start = time.perf_counter()
-        compiled = jax.jit(fn).lower(*args).compile(_programs.SMALL_OPTIONS)
+        compiled = _programs.compile_with(jax.jit(fn).lower(*args), _programs.SMALL_OPTIONS)
         rows.append({"program": name, **count_kernels(compiled.as_text())})
         rows[-1]["compile_s"] = time.perf_counter() - start
         rows[-1]["direct_us"] = _direct_us(jax, compiled, args, calls)
@@ -464,9 +481,9 @@ def _met(r: dict) -> str:
 def calls_table(rows: list[dict]) -> str:
     lines = [
         "| call (one pose, iiwa 14, NumPy input) | dtype | first call, new machine s"
-        " | first call, second process s | steady (median) | goal: new / second / steady"
-        " | goal met | files in the cache |",
-        "|---|---|---:|---:|---:|---|---|---:|",
+        " | first call, second process s | steady (median) | steady, async dispatch off"
+        " | goal: new / second / steady | goal met | files in the cache |",
+        "|---|---|---:|---:|---:|---:|---|---|---:|",
     ]
     for r in rows:
         slow = BY_NAME[r["call"]].slow
@@ -476,7 +493,8 @@ def calls_table(rows: list[dict]) -> str:
         files = ", ".join(map(str, r["cache_files"]))
         lines.append(
             f"| {r['operation']} | {r['dtype']} | {_seconds(r['new_s'])}"
-            f" | {_seconds(r['second_s'])} | {_steady(r['steady_us'], slow)} | {goal}"
+            f" | {_seconds(r['second_s'])} | {_steady(r['steady_us'], slow)}"
+            f" | {_steady(r.get('steady_inline_us'), slow)} | {goal}"
             f" | {_met(r)} | {files} |"
         )
     return "\n".join(lines)
@@ -485,15 +503,15 @@ def calls_table(rows: list[dict]) -> str:
 def kernels_table(rows: list[dict]) -> str:
     lines = [
         "| program (one pose, float64) | fusions | other kernels | kernels | while loops"
-        " | conditionals | called directly | other kernels, by opcode |",
-        "|---|---:|---:|---:|---:|---:|---:|---|",
+        " | loops run as one kernel | conditionals | called directly | other kernels, by opcode |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---|",
     ]
     for r in rows:
         ops = ", ".join(f"{k} {v}" for k, v in r["other_ops"].items())
         direct = "-" if r.get("direct_us") is None else _us(r["direct_us"])
         lines.append(
             f"| {r['program']} | {r['fusion']} | {r['other']} | {r['fusion'] + r['other']}"
-            f" | {r['while']} | {r['conditional']} | {direct} | {ops} |"
+            f" | {r['while']} | {r.get('one_kernel', 0)} | {r['conditional']} | {direct} | {ops} |"
         )
     return "\n".join(lines)
 
@@ -542,10 +560,11 @@ def markdown(report: dict) -> str:
     if report.get("kernels"):
         parts += [
             "",
-            "Kernels of the compiled one-pose programs (`jax.jit(...).lower(...)"
-            ".compile(_programs.SMALL_OPTIONS)`, XLA CPU, the options of the library's own"
-            " one-pose programs): the `fusion` instructions and the other non-free ones of"
-            " ENTRY and of the loop and conditional bodies, each counted once (the rule in"
+            "Kernels of the compiled one-pose programs (`jax.jit(...).lower(...)` compiled by"
+            " `_programs.compile_with(..., SMALL_OPTIONS)`, XLA CPU, the options of the"
+            " library's own one-pose programs): the `fusion` instructions and the other"
+            " non-free ones of ENTRY and of the loop and conditional bodies, each counted once"
+            " (a loop run as one kernel too; the rule in"
             " `latency.py`); called directly: the median time of the compiled program called"
             " with its arguments on the device, the result waited for (the floor under the"
             " public call; the first row is a program of one kernel, JAX's own floor).",
@@ -567,11 +586,12 @@ def main() -> None:
     parser.add_argument("--skip-kernels", action="store_true")
     parser.add_argument("--json", default=None, help="default benchmarks/latency.json")
     parser.add_argument("--child", choices=sorted(BY_NAME), help=argparse.SUPPRESS)
+    parser.add_argument("--inline", action="store_true", help=argparse.SUPPRESS)
     parser.add_argument("--poses", help=argparse.SUPPRESS)
     parser.add_argument("--repeats", type=int, default=200, help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:  # one fresh process: its report as the last line
-        print(json.dumps(child(args.child, args.poses, args.repeats)))
+        print(json.dumps(child(args.child, args.poses, args.repeats, args.inline)))
         return
     report = measure(args.quick, args.pairs, args.rows, not args.skip_kernels)
     from common import machine

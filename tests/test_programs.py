@@ -10,6 +10,7 @@ import os
 import subprocess
 import sys
 import textwrap
+import threading
 
 import jax
 import jax.numpy as jnp
@@ -20,7 +21,7 @@ from jax._src import compilation_cache
 import cobot_ik as ck
 from cobot_ik import analytic, kinematics, swivel
 from cobot_ik.choice import _implicit
-from cobot_ik.core import _program_files, _program_keys, _programs
+from cobot_ik.core import _backend_options, _program_files, _program_keys, _programs
 
 Q = np.array([0.3, -0.4, 0.5, -1.1, 0.2, 0.9, -0.3])
 
@@ -217,6 +218,56 @@ def test_off_keeps_nothing(tmp_path, monkeypatch, q):
     np.testing.assert_array_equal(T[0], np.asarray(kinematics._fk.jitted(ck.IIWA14, q)))
     monkeypatch.setenv(_program_files.ENV, str(tmp_path))
     assert _program_files.root() == tmp_path
+
+
+def _loop(x):
+    """A while loop over 64 numbers (2 KB a step: above XLA's default small-loop threshold)."""
+    return jax.lax.fori_loop(0, 50, lambda i, y: jnp.sin(y) * 0.9 + y[::-1] * 0.1, x)
+
+
+def _small_calls(compiled) -> int:
+    return compiled.as_text().count("xla_cpu_small_call")
+
+
+@pytest.mark.skipif(not _backend_options.supported(), reason="this JAX takes no backend options")
+def test_small_programs_run_their_loops_as_one_kernel():
+    """`compile_with(..., SMALL_OPTIONS)` gives XLA's CPU compiler the backend option that
+    hoists a while loop into one kernel; JAX's other compilations, also of the same function
+    at the same time in another thread, and the values are as without it."""
+    x = jnp.linspace(0.0, 1.0, 64)
+    plain = jax.jit(_loop).lower(x).compile()
+    assert _small_calls(plain) == 0  # (the loop is not small by XLA's default)
+    small = _programs.compile_with(jax.jit(_loop).lower(x), _programs.SMALL_OPTIONS)
+    assert _small_calls(small) == 1
+    np.testing.assert_allclose(np.asarray(small(x)), np.asarray(plain(x)), rtol=1e-15, atol=0)
+    # While a thread compiles with the option, another thread's compilation is as JAX's own.
+    seen = {}
+
+    def other():
+        seen["calls"] = _small_calls(jax.jit(lambda y: _loop(y) + 1).lower(x).compile())
+
+    with _backend_options.compiling_with({"xla_cpu_small_while_loop_byte_threshold": "1000000"}):
+        worker = threading.Thread(target=other)
+        worker.start()
+        worker.join()
+        inside = jax.jit(lambda y: _loop(y) * 2).lower(x).compile()
+    assert seen["calls"] == 0 and _small_calls(inside) == 1
+    assert _small_calls(jax.jit(lambda y: _loop(y) * 3).lower(x).compile()) == 0  # (after it)
+
+
+def test_backend_options_are_merged_into_the_serialised_options():
+    """The entries land in XLA's debug options (read back from the serialised form), next to
+    the options JAX set, which stay."""
+    from jax._src import compiler
+
+    original = getattr(compiler.get_compile_options, "__wrapped__", compiler.get_compile_options)
+    options = original(1, 1, env_options_overrides={"xla_cpu_use_fusion_emitters": False})
+    merged = _backend_options.merged(options, {"a_key": "a value", "b": "2"})
+    text = merged.SerializeAsString()
+    assert b"a_key" in text and b"a value" in text and b"b" in text
+    build, before = merged.executable_build_options, options.executable_build_options
+    assert build.use_spmd_partitioning == before.use_spmd_partitioning
+    assert [k for k, _ in merged.env_option_overrides] == ["xla_cpu_use_fusion_emitters"]
 
 
 def test_an_option_this_jaxlib_does_not_know_is_left_out(cache, monkeypatch):

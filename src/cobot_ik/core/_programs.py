@@ -39,6 +39,7 @@ import jax
 import numpy as np
 
 from . import _program_files as files
+from ._backend_options import compiling_with
 from ._placed import PACKERS, ByObject, Packed, unpacking
 from ._program_keys import Unkeyable, stable, treedef
 
@@ -49,6 +50,7 @@ __all__ = [
     "SMALL_OPTIONS",
     "Program",
     "canonical",
+    "compile_with",
     "program",
     "tracing",
 ]
@@ -82,8 +84,13 @@ _ARRAY = type(jax.numpy.zeros(()))
 SMALL = 16
 """A program is a small one (one pose, one configuration, one path) where each array argument
 other than a placed one (`place_with`: a robot) holds at most this many values."""
-SMALL_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
-"""XLA's options of small programs on the CPU: the older loop emitters instead of the MLIR
+SMALL_OPTIONS = {
+    "xla_cpu_use_fusion_emitters": False,
+    "xla_backend_extra_options": {"xla_cpu_small_while_loop_byte_threshold": str(1 << 40)},
+}
+"""XLA's options of small programs on the CPU (`compile_with`). Each while loop as one kernel
+(its backend option `xla_cpu_small_while_loop_byte_threshold`, set through
+`_backend_options`, which says what it gains). The older loop emitters instead of the MLIR
 fusion emitters. Measured side by side on iiwa 14, float64, one pose (2 cores): the same time
 a call (`fk` 18 µs, `ik` 37 µs, `solve` 510 µs, `track` of 301 steps 10.3 ms, each within
 2%) for 25-50% less compile time (`fk` 1.3 -> 0.8 s, `ik` 1.4 -> 0.8 s, `solve` 18.5 ->
@@ -263,7 +270,7 @@ class Program:
     def _compile(self, args, path: Path | None = None, key: str = ""):
         """Compile for `args`; with a `path`, write the program there (from a background
         thread)."""
-        compiled = _compiled(self.jitted.lower(*args), _options(args, self.static_argnums))
+        compiled = compile_with(self.jitted.lower(*args), _options(args, self.static_argnums))
         if path is not None:
             files.write_later(path, key, compiled)
         return compiled
@@ -298,18 +305,23 @@ def _options(args, static_argnums) -> dict:
     return dict(SMALL_OPTIONS)
 
 
-def _compiled(lowered, options: dict):
-    """`lowered.compile(options)`; an option this jaxlib does not know is dropped (found once a
-    process; the cache key keeps the options asked for, the same in every process)."""
+def compile_with(lowered, options: dict):
+    """`lowered.compile(options)`, XLA's backend options (`options["xla_backend_extra_options"]`,
+    a dict of strings) given through `_backend_options`; an option this jaxlib does not know is
+    dropped (found once a process; the cache key keeps the options asked for, the same in every
+    process)."""
     options = {k: v for k, v in options.items() if k not in _UNSUPPORTED}
+    extra = options.pop("xla_backend_extra_options", None)
     try:
-        return lowered.compile(compiler_options=options or None)
+        with compiling_with(extra):
+            return lowered.compile(compiler_options=options or None)
     except Exception as err:
         unknown = [k for k in options if "No such compile option" in str(err) and k in str(err)]
         if not unknown:
             raise
         _UNSUPPORTED.update(unknown)
-        return _compiled(lowered, {k: v for k, v in options.items() if k not in unknown})
+        kept = {k: v for k, v in options.items() if k not in unknown}
+        return compile_with(lowered, {**kept, "xla_backend_extra_options": extra})
 
 
 def _describe(signature) -> str:
