@@ -167,6 +167,34 @@ def test_a_large_batch_in_pieces_is_the_one_program(per_path):
     np.testing.assert_allclose(float(one.duration), np.asarray(pieces.duration).ravel()[-1])
 
 
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_an_end_at_rest_gives_the_bits_of_the_general_pass(dtype):
+    """With every end speed 0 known on the host, the backward pass computes the upper ends of
+    its sets alone (every lower end is 0): field by field the numbers of the general pass (the
+    same arithmetic; two programs, which XLA fuses apart: a few ulp), on moving paths, a path at
+    rest, a joint without an acceleration limit and a zero speed limit on a joint that moves
+    (infeasible)."""
+    from cobot_ik.paths._retime_program import retime_paths
+
+    q, s = spline_paths(6, 101, seed=11)
+    q[1] = q[1, :1]  # (at rest)
+    qd_max = np.broadcast_to(QD_MAX, (6, 7)).copy()
+    qdd_max = np.broadcast_to(QDD_MAX, (6, 7)).copy()
+    qdd_max[2, 3] = np.inf
+    qd_max[3, 0] = 0.0
+    args = [x.astype(dtype) for x in (q, s, qd_max, qdd_max, np.zeros(6), np.zeros(6))]
+    general = retime_paths(*args, True, False)
+    at_rest = retime_paths(*args, True, True)
+    assert np.asarray(general.ok).tolist() == [True, True, True, False, True, True]
+    eps = np.finfo(dtype).eps
+    for name, a, b in zip(ck.Retimed._fields, general, at_rest, strict=True):
+        a, b = np.asarray(a), np.asarray(b)
+        if a.dtype.kind == "f":
+            np.testing.assert_allclose(a, b, rtol=8 * eps, atol=8 * eps, err_msg=name)
+        else:
+            np.testing.assert_array_equal(a, b, err_msg=name)
+
+
 def _last(kwargs: dict) -> dict:
     """The arguments of the last path of a batch (per-path ones cut to it)."""
     out = {}

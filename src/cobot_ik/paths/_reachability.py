@@ -216,10 +216,11 @@ def slack(x):
     return 1e3 * jnp.finfo(x.dtype).eps * x
 
 
-def _reach(alpha, beta, lo1, hi1, d):
+def _reach(alpha, beta, lo1, hi1, d, sides=(-1.0, 1.0)):
     """`(lo, hi)` `(B,)`: the `x` from which some `u` meets every band (`(14, B)`) and lands
     `x + 2 d u` in `[lo1, hi1]`. That band, `|c - x - 2 d u| ≤ r` (`c, r` the interval's centre
-    and half-width), meets band k at `x` when `|c α_k - (α_k - 2 d β_k) x| ≤ r α_k + 2 d`."""
+    and half-width), meets band k at `x` when `|c α_k - (α_k - 2 d β_k) x| ≤ r α_k + 2 d`.
+    With `sides=(1.0,)` the upper end alone (`(hi,)`: where `lo1 = 0`, `lo` is 0)."""
     c, r = (lo1 + hi1) / 2, (hi1 - lo1) / 2
     slope = alpha - 2 * d * beta
     centre, room = c * alpha, r * alpha + 2 * d
@@ -229,21 +230,28 @@ def _reach(alpha, beta, lo1, hi1, d):
     # into the one reduction: the lower end `min(one, two)` and the negated upper end
     # `-max(one, two)` of `one, two = (centre ∓ room) / safe` (room ≥ 0: the lower end is
     # `(centre - room) / safe` where safe > 0, `(centre + room) / safe` where it is < 0).
-    side = jnp.asarray([[-1.0], [1.0]], alpha.dtype)[:, :, None]  # (2, 1, 1)
+    side = jnp.asarray([[x] for x in sides], alpha.dtype)[:, :, None]  # (2 or 1, 1, 1)
     towards = side * jnp.where(safe > 0, 1.0, -1.0)
     end = (centre + towards * room) / safe
     met = centre <= room  # (centre ≥ 0) where the slope is 0: all x or none
     at_flat = jnp.where(side < 0, jnp.where(met, 0.0, jnp.inf), jnp.where(met, -jnp.inf, -0.0))
     worst = jnp.max(jnp.where(flat, at_flat, -side * end), axis=1)
+    if len(sides) == 1:
+        return (-worst[0],)
     return jnp.maximum(worst[0], 0.0), -worst[1]
 
 
-def controllable(dq, ddq, delta, qdd_max, top, end_x, bands=None):
+def controllable(dq, ddq, delta, qdd_max, top, end_x, bands=None, at_rest=False):
     """The controllable sets `K_i = [lo_i, hi_i]` `(N + 1, B)` backwards from `K_N = {end_x}`
     (`end_x (B,)`), and `feasible (N + 1, B)`: whether `K_i` is non-empty (false from the first
     empty set back to the start; an empty set is replaced by its upper end, so that the pass
     goes on with finite numbers). `top (N + 1, B)` is `limit_x`; `bands` (`stage_bands`) the
-    stages' bands where computed before."""
+    stages' bands where computed before. `at_rest`: `end_x` is known to be 0, and then every
+    `lo_i` is 0 and every `K_i` holds 0 (`u = 0` stays at rest): the pass computes `hi` alone
+    (`_controllable_hi`), the same bits in half the reduction."""
+    if at_rest:
+        hi = _controllable_hi(dq, ddq, delta, qdd_max, top, bands)
+        return jnp.zeros_like(hi), hi, jnp.ones(hi.shape, bool)
     end = jnp.broadcast_to(end_x, top[-1].shape).astype(top.dtype)
     ok_end = end <= top[-1] + slack(top[-1])
     end = jnp.minimum(end, top[-1])
@@ -267,6 +275,23 @@ def controllable(dq, ddq, delta, qdd_max, top, end_x, bands=None):
     sets = jax.lax.fori_loop(0, dq.shape[0] - 1, step, sets)
     lo, hi, ok = sets[:, 0], sets[:, 1], sets[:, 2] > 0
     return lo, hi, ok
+
+
+def _controllable_hi(dq, ddq, delta, qdd_max, top, bands):
+    """`hi (N + 1, B)` of `controllable` backwards from `K_N = {0}` (every `lo` 0)."""
+    d_all = jnp.broadcast_to(delta, (delta.shape[0], *top.shape[1:]))
+
+    def step(k, his):
+        i = dq.shape[0] - 2 - k
+        hi1 = row(his, i + 1)
+        dq0, ddq0, d = row(dq, i), row(ddq, i), row(d_all, i)
+        alpha, beta = _step_bands(bands, i, dq0, ddq0, row(dq, i + 1), row(ddq, i + 1), d, qdd_max)
+        (hi0,) = _reach(alpha, beta, jnp.zeros_like(hi1), hi1, d, sides=(1.0,))
+        hi0 = jnp.minimum(hi0, row(top, i))
+        return jax.lax.dynamic_update_index_in_dim(his, hi0, i, 0, allow_negative_indices=False)
+
+    his = jnp.zeros_like(top)  # (K_N = {0})
+    return jax.lax.fori_loop(0, dq.shape[0] - 1, step, his)
 
 
 def _step_bands(bands, i, dq0, ddq0, dq1, ddq1, d, qdd_max):

@@ -46,9 +46,10 @@ the pieces, on 2 cores: see `benchmarks/results.md` (retiming)."""
 _CORE_NDIMS = (2, 1, 1, 1, 0, 0)  # (q, s, qd_max, qdd_max, start, end)
 
 
-def in_pieces(args: tuple, batch: tuple) -> Retimed:
-    """`retime_paths(*args)` of concrete arguments, a batch of more than `PIECE` paths (`batch`, the
-    broadcast batch shape), in pieces on the cores (`PIECE`), each piece's results written into
+def in_pieces(args: tuple, batch: tuple, at_rest: bool = False) -> Retimed:
+    """`retime_paths(*args, True, at_rest)` of concrete arguments, a batch of more than `PIECE`
+    paths (`batch`, the broadcast batch shape), in pieces on the cores (`PIECE`), each piece's
+    results written into
     NumPy-made arrays that JAX takes without a copy by the thread that computed it (the copies,
     some 260 MB for 1,000 paths of 1,001 samples, overlap the other pieces' computation)."""
     shapes = [a.shape[: a.ndim - k] for a, k in zip(args, _CORE_NDIMS, strict=True)]
@@ -68,7 +69,7 @@ def in_pieces(args: tuple, batch: tuple) -> Retimed:
     lock = threading.Lock()
 
     def piece(start: int, *piece_args) -> None:
-        fields = [np.asarray(x) for x in retime_paths(*piece_args, True)]
+        fields = [np.asarray(x) for x in retime_paths(*piece_args, True, at_rest)]
         with lock:
             if not joined:
                 joined.extend(host_array((size, *x.shape[1:]), x.dtype) for x in fields)
@@ -83,21 +84,26 @@ def in_pieces(args: tuple, batch: tuple) -> Retimed:
     return Retimed(*(jax.device_put(x.reshape((*batch, *x.shape[1:]))) for x in joined))
 
 
-@program(static_argnums=(6,))
-def retime_paths(q, s, qd_max, qdd_max, start, end, valid: bool = False) -> Retimed:
+@program(static_argnums=(6, 7))
+def retime_paths(
+    q, s, qd_max, qdd_max, start, end, valid: bool = False, at_rest: bool = False
+) -> Retimed:
     """`Retimed` of the checked arguments of `retime` (`q (..., n, 7)`, `s (n,)` or `(..., n)`,
     `qd_max`, `qdd_max (..., 7)`, `start`, `end (...)`), a batch of more than `2 * PIECE` paths
     in chunks of `PIECE` paths; invalid paths flagged (`RetimeStatus.INVALID_INPUT`), unless
     `valid` says that every value is known to be usable (checked on the host: the program then
-    leaves out the checks and the stand-ins, some 4% of its time for 64 paths)."""
+    leaves out the checks and the stand-ins, some 4% of its time for 64 paths). `at_rest`: every
+    `end` is known to be 0 (the backward pass then computes the upper ends of its sets alone:
+    `_reachability.controllable`)."""
     args = (q, s, qd_max, qdd_max, start, end)
     shapes = [a.shape[: a.ndim - k] for a, k in zip(args, _CORE_NDIMS, strict=True)]
+    one = lambda *a: _retime_paths(*a, valid, at_rest)  # noqa: E731
     if math.prod(jnp.broadcast_shapes(*shapes)) <= 2 * PIECE:
-        return _retime_paths(*args, valid)
-    return map_in_chunks(lambda *a: _retime_paths(*a, valid), args, _CORE_NDIMS, PIECE)
+        return one(*args)
+    return map_in_chunks(one, args, _CORE_NDIMS, PIECE)
 
 
-def _retime_paths(q, s, qd_max, qdd_max, start, end, known_valid: bool) -> Retimed:
+def _retime_paths(q, s, qd_max, qdd_max, start, end, known_valid: bool, at_rest: bool) -> Retimed:
     n = q.shape[-2]
     batch = jnp.broadcast_shapes(
         q.shape[:-2], s.shape[:-1], qd_max.shape[:-1], qdd_max.shape[:-1], start.shape, end.shape
@@ -130,7 +136,9 @@ def _retime_paths(q, s, qd_max, qdd_max, start, end, known_valid: bool) -> Retim
     small = size <= reach.SMALL_BATCH
     bands = reach.stage_bands(slopes, curvature, delta, qdd_max) if small else None
     top = reach.limit_x(slopes, curvature, delta, qd_max, qdd_max, bands)
-    lo, hi, feasible = reach.controllable(slopes, curvature, delta, qdd_max, top, end * end, bands)
+    lo, hi, feasible = reach.controllable(
+        slopes, curvature, delta, qdd_max, top, end * end, bands, at_rest
+    )
     start_x = start * start
     start_ok = start_x <= hi[0] + reach.slack(hi[0])
     x, u = reach.greedy(slopes, curvature, delta, qdd_max, lo, hi, start_x, bands)

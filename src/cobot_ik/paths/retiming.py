@@ -122,7 +122,11 @@ def retime(
         return retime_paths(*args)
     _check_values(*args)
     big = math.prod(batch) > PIECE  # (then, on the CPU, in pieces on the cores)
-    out = in_pieces(args, batch) if big and on_the_cpu(args) else retime_paths(*args, True)
+    at_rest = not np.any(np.asarray(end))  # (the usual end: the backward pass halves)
+    if big and on_the_cpu(args):
+        out = in_pieces(args, batch, at_rest)
+    else:
+        out = retime_paths(*args, True, at_rest)
     _explain(out, start)
     return out
 
