@@ -80,8 +80,8 @@ def retime(
 
     Speed: a batch of more than `PIECE` (64) paths runs, outside `jit` on the CPU, in pieces
     of 64 paths on the cores, all through one compiled program (any larger batch compiles no
-    other); under `jit`, in chunks of 64 paths inside the program. About 0.32-0.50 ms a path
-    of 1,001 samples on 2 cores, 0.9-1.5 ms for one path (`benchmarks/retime.py`).
+    other); under `jit`, in chunks of 64 paths inside the program. About 0.22-0.50 ms a path
+    of 1,001 samples on 2 cores, 0.55-1.5 ms for one path (`benchmarks/retime.py`).
     """
     if isinstance(q, TrackResult):
         if s is not None:
