@@ -250,7 +250,8 @@ def solve(
 
     Cost (iiwa 14, float64, batch 10^4, 2 CPU cores with AVX2; see `make bench`): about 31
     `ik` calls' worth per pose with `limit_cost` (140 k poses/s), 34 with `Nearest`, 11 without
-    objective; one pose 1.1-1.9x a one-pose `ik`.
+    objective; one pose about 0.3 ms a call, some 5x a one-pose `ik` (the first-calls guide
+    has the figures).
 
     Gradients with respect to `T` (and the robot and the objective's numbers) are those of the
     exact optimum, by implicit differentiation (see the module doc); zero where `ok` is False.

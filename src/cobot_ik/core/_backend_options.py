@@ -19,7 +19,9 @@ in one process, medians of 3 x 300 calls: `track` of the paper's path (3,001 ste
 the same `q` to the last bit.
 
 Where this JAX has not the function, or its options cannot be read back, the programs are
-compiled without the backend options (`supported()` says which).
+compiled without the backend options (`supported()` says which). JAX's in-process cache of
+compilations keys on the `compiler_options` alone: a lowering compiled with and without backend
+options must differ in those too (`_programs.SMALL_OPTIONS` always sets one).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ from __future__ import annotations
 import contextlib
 import threading
 
-__all__ = ["compiling_with", "supported"]
+__all__ = ["compiling_with", "merged", "supported"]
 
 _local = threading.local()
 _lock = threading.Lock()
