@@ -33,7 +33,7 @@ __all__ = ["compiling_with", "merged", "supported"]
 
 _local = threading.local()
 _lock = threading.Lock()
-_state = {"installed": False, "supported": None}
+_state = {"supported": None}  # (whether the wrapper is in place; None: not tried yet)
 
 # Field numbers of XLA's protocol buffers (xla/pjrt/proto/compile_options.proto, xla/xla.proto).
 _BUILD_OPTIONS = 3  # CompileOptionsProto.executable_build_options

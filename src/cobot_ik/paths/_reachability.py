@@ -216,11 +216,11 @@ def slack(x):
     return 1e3 * jnp.finfo(x.dtype).eps * x
 
 
-def _reach(alpha, beta, lo1, hi1, d, sides=(-1.0, 1.0)):
+def _reach(alpha, beta, lo1, hi1, d, upper_only=False):
     """`(lo, hi)` `(B,)`: the `x` from which some `u` meets every band (`(14, B)`) and lands
     `x + 2 d u` in `[lo1, hi1]`. That band, `|c - x - 2 d u| ≤ r` (`c, r` the interval's centre
     and half-width), meets band k at `x` when `|c α_k - (α_k - 2 d β_k) x| ≤ r α_k + 2 d`.
-    With `sides=(1.0,)` the upper end alone (`(hi,)`: where `lo1 = 0`, `lo` is 0)."""
+    `upper_only`: `hi` alone (where `lo1 = 0`, `lo` is 0)."""
     c, r = (lo1 + hi1) / 2, (hi1 - lo1) / 2
     slope = alpha - 2 * d * beta
     centre, room = c * alpha, r * alpha + 2 * d
@@ -230,14 +230,15 @@ def _reach(alpha, beta, lo1, hi1, d, sides=(-1.0, 1.0)):
     # into the one reduction: the lower end `min(one, two)` and the negated upper end
     # `-max(one, two)` of `one, two = (centre ∓ room) / safe` (room ≥ 0: the lower end is
     # `(centre - room) / safe` where safe > 0, `(centre + room) / safe` where it is < 0).
-    side = jnp.asarray([[x] for x in sides], alpha.dtype)[:, :, None]  # (2 or 1, 1, 1)
+    sides = [[1.0]] if upper_only else [[-1.0], [1.0]]
+    side = jnp.asarray(sides, alpha.dtype)[:, :, None]  # (2 or 1, 1, 1)
     towards = side * jnp.where(safe > 0, 1.0, -1.0)
     end = (centre + towards * room) / safe
     met = centre <= room  # (centre ≥ 0) where the slope is 0: all x or none
     at_flat = jnp.where(side < 0, jnp.where(met, 0.0, jnp.inf), jnp.where(met, -jnp.inf, -0.0))
     worst = jnp.max(jnp.where(flat, at_flat, -side * end), axis=1)
-    if len(sides) == 1:
-        return (-worst[0],)
+    if upper_only:
+        return -worst[0]
     return jnp.maximum(worst[0], 0.0), -worst[1]
 
 
@@ -261,8 +262,7 @@ def controllable(dq, ddq, delta, qdd_max, top, end_x, bands=None, at_rest=False)
     def step(k, sets):  # (sets (N + 1, 3, B): lo, hi and ok as 0 or 1, one array for one write)
         i = dq.shape[0] - 2 - k
         lo1, hi1, ok1 = row(sets, i + 1)
-        dq0, ddq0, d = row(dq, i), row(ddq, i), row(d_all, i)
-        alpha, beta = _step_bands(bands, i, dq0, ddq0, row(dq, i + 1), row(ddq, i + 1), d, qdd_max)
+        alpha, beta, d = _stage(bands, dq, ddq, d_all, qdd_max, i)
         lo0, hi0 = _reach(alpha, beta, lo1, hi1, d)
         hi0 = jnp.minimum(hi0, row(top, i))
         ok0 = (ok1 > 0) & (lo0 <= hi0 + slack(jnp.maximum(lo0, hi0)))
@@ -284,9 +284,8 @@ def _controllable_hi(dq, ddq, delta, qdd_max, top, bands):
     def step(k, his):
         i = dq.shape[0] - 2 - k
         hi1 = row(his, i + 1)
-        dq0, ddq0, d = row(dq, i), row(ddq, i), row(d_all, i)
-        alpha, beta = _step_bands(bands, i, dq0, ddq0, row(dq, i + 1), row(ddq, i + 1), d, qdd_max)
-        (hi0,) = _reach(alpha, beta, jnp.zeros_like(hi1), hi1, d, sides=(1.0,))
+        alpha, beta, d = _stage(bands, dq, ddq, d_all, qdd_max, i)
+        hi0 = _reach(alpha, beta, jnp.zeros_like(hi1), hi1, d, upper_only=True)
         hi0 = jnp.minimum(hi0, row(top, i))
         return jax.lax.dynamic_update_index_in_dim(his, hi0, i, 0, allow_negative_indices=False)
 
@@ -294,11 +293,15 @@ def _controllable_hi(dq, ddq, delta, qdd_max, top, bands):
     return jax.lax.fori_loop(0, dq.shape[0] - 1, step, his)
 
 
-def _step_bands(bands, i, dq0, ddq0, dq1, ddq1, d, qdd_max):
-    """The bands of stage `i` (`(14, B)`): read from `bands` where given, else computed."""
+def _stage(bands, dq, ddq, d_all, qdd_max, i):
+    """`alpha, beta` `(14, B)`, the bands of stage `i` (read from `bands` where given, else
+    computed from the rows `i` and `i + 1` of `dq`, `ddq`), and its step `d = d_all[i]`."""
+    d = row(d_all, i)
     if bands is None:
-        return _bands(dq0, ddq0, dq1, ddq1, d, qdd_max)
-    return tuple(row(x, i) for x in bands)
+        alpha, beta = _bands(row(dq, i), row(ddq, i), row(dq, i + 1), row(ddq, i + 1), d, qdd_max)
+    else:
+        alpha, beta = (row(x, i) for x in bands)
+    return alpha, beta, d
 
 
 def _largest_u(alpha, beta, x):
@@ -318,9 +321,8 @@ def greedy(dq, ddq, delta, qdd_max, lo, hi, start_x, bands=None):
 
     def step(i, path):  # (path (N + 1, 2, B): x and u, one array, one write a step)
         x = row(path, i)[0]
-        d, lo1, hi1 = row(d_all, i), row(lo, i + 1), row(hi, i + 1)
-        dq0, ddq0, dq1, ddq1 = row(dq, i), row(ddq, i), row(dq, i + 1), row(ddq, i + 1)
-        alpha, beta = _step_bands(bands, i, dq0, ddq0, dq1, ddq1, d, qdd_max)
+        lo1, hi1 = row(lo, i + 1), row(hi, i + 1)
+        alpha, beta, d = _stage(bands, dq, ddq, d_all, qdd_max, i)
         u = jnp.minimum(_largest_u(alpha, beta, x), (hi1 - x) / (2 * d))
         x1 = jnp.clip(x + 2 * d * u, lo1, hi1)
         # rows i and i + 1 in one write; row i + 1's u is a stand-in, which the next step
